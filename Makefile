@@ -1,0 +1,29 @@
+# skyaware-sched: the two commands of the README are `make demo` and `make test`.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test app install clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/skyaware-sched demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -n 2 -q
+
+app: $(STAMP)
+	$(BIN)/streamlit run app/streamlit_app.py --server.port 8501 --server.headless true
+
+clean:
+	rm -rf $(VENV) build *.egg-info

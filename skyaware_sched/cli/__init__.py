@@ -1,0 +1,61 @@
+"""The ``skyaware-sched`` command line.
+
+Each subcommand lives in its own module of this package, with ``register(subparsers)`` that
+adds its parser (cheap: heavy imports happen inside the command) and sets ``func``. Exit
+codes: 0 success, 2 bad input (one clear line on stderr, no traceback), 1 internal error.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+from ..errors import InputError
+
+# Subcommand modules, in the order ``--help`` lists them.
+COMMAND_MODULES = [
+    "sites",
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors: exit 2 with the usage line
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="skyaware-sched",
+                     description="Schedule EPRV observations around solar contamination.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"{__name__}.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        result = args.func(args)
+        return int(result or 0)
+    except InputError as exc:
+        print(f"skyaware-sched {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI boundary
+        if args.debug or os.environ.get("SKYAWARE_DEBUG"):
+            raise
+        print(f"skyaware-sched {args.command}: internal error: {type(exc).__name__}: {exc} "
+              "(run with --debug for the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,131 @@
+"""Observing sites, read from TOML files in ``site_models/`` (package data).
+
+A site is data: ``site_models/<id>.toml`` holds its position, time zone, V-band extinction,
+dark-sky brightness (with sources), seeing and altitude limit. Users pass either a packaged
+id (``"kpno"``) or the path of their own TOML file with the same fields.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+import astropy.units as u
+from astropy.coordinates import EarthLocation
+
+from .config import Field, packaged_files, read_packaged_toml, read_toml, validate
+from .errors import InputError
+
+SITE_SCHEMA: dict[str, Field] = {
+    "id": Field(str, doc="short identifier, e.g. kpno"),
+    "name": Field(str, doc="telescope and observatory"),
+    "latitude_deg": Field(float, lo=-90.0, hi=90.0, doc="geodetic latitude, degrees north"),
+    "longitude_deg": Field(float, lo=-180.0, hi=360.0, doc="longitude, degrees east"),
+    "elevation_m": Field(float, lo=-500.0, hi=6000.0, doc="height above the WGS84 ellipsoid, m"),
+    "position_source": Field(str, required=False, default=""),
+    "timezone": Field(str, doc="IANA time zone, e.g. America/Phoenix"),
+    "extinction_v": Field(float, lo=0.0, hi=1.0, doc="V-band extinction k_V, mag/airmass"),
+    "extinction_v_source": Field(str),
+    "dark_zenith_v": Field(float, lo=17.0, hi=23.5,
+                           doc="moonless dark-sky zenith brightness, V mag/arcsec^2"),
+    "dark_zenith_v_source": Field(str),
+    "light_pollution_fraction": Field(float, lo=0.0, hi=0.9, required=False, default=0.0,
+                                      doc="fraction of the dark zenith flux from artificial light"),
+    "light_pollution_source": Field(str, required=False, default=""),
+    "seeing_arcsec": Field(float, lo=0.1, hi=5.0, doc="typical seeing FWHM, arcsec"),
+    "seeing_source": Field(str, required=False, default=""),
+    "min_altitude_deg": Field(float, lo=0.0, hi=89.0, doc="lowest altitude observed, degrees"),
+    "min_altitude_source": Field(str, required=False, default=""),
+}
+
+
+@dataclass(frozen=True)
+class Site:
+    """An observing site (see ``site_models/*.toml`` for the fields and their sources)."""
+
+    id: str
+    name: str
+    latitude_deg: float
+    longitude_deg: float
+    elevation_m: float
+    timezone: str
+    extinction_v: float
+    dark_zenith_v: float
+    seeing_arcsec: float
+    min_altitude_deg: float
+    light_pollution_fraction: float = 0.0
+    sources: tuple[tuple[str, str], ...] = ()
+    path: str = ""
+
+    @property
+    def location(self) -> EarthLocation:
+        """The site as an :class:`~astropy.coordinates.EarthLocation` (no network)."""
+        return EarthLocation.from_geodetic(self.longitude_deg * u.deg, self.latitude_deg * u.deg,
+                                           self.elevation_m * u.m)
+
+    @property
+    def tz(self) -> ZoneInfo:
+        return ZoneInfo(self.timezone)
+
+    @property
+    def min_altitude(self) -> u.Quantity:
+        return self.min_altitude_deg * u.deg
+
+    @property
+    def seeing(self) -> u.Quantity:
+        return self.seeing_arcsec * u.arcsec
+
+    def observer(self):
+        """An :class:`astroplan.Observer` for this site."""
+        from astroplan import Observer
+
+        return Observer(location=self.location, name=self.id, timezone=self.timezone)
+
+    def source(self, key: str) -> str:
+        return dict(self.sources).get(key, "")
+
+
+def _site_from_dict(values: dict, file) -> Site:
+    try:
+        ZoneInfo(values["timezone"])
+    except (ZoneInfoNotFoundError, ValueError):
+        raise InputError(f"unknown IANA time zone {values['timezone']!r}", file=file,
+                         field="timezone") from None
+    fields = {k: values[k] for k in Site.__dataclass_fields__ if k in values}
+    sources = tuple((k, values[k]) for k in values if k.endswith("_source") and values[k])
+    return Site(**fields, sources=sources, path=str(file))
+
+
+def site_from_toml(path: str | Path) -> Site:
+    """Read and validate a user's site TOML file."""
+    return _site_from_dict(validate(read_toml(path), SITE_SCHEMA, path), path)
+
+
+@lru_cache(maxsize=None)
+def _packaged_sites() -> dict[str, Site]:
+    sites = {}
+    for stem, res in packaged_files("skyaware_sched.site_models").items():
+        label = f"site_models/{res.name}"
+        sites[stem] = _site_from_dict(validate(read_packaged_toml(res, label), SITE_SCHEMA, label),
+                                      label)
+    return sites
+
+
+def site_ids() -> list[str]:
+    """Ids of the packaged sites."""
+    return sorted(_packaged_sites())
+
+
+def load_site(site: str | Path | Site) -> Site:
+    """A packaged site by id, a user's TOML file by path, or a :class:`Site` unchanged."""
+    if isinstance(site, Site):
+        return site
+    text = str(site)
+    packaged = _packaged_sites()
+    if text in packaged:
+        return packaged[text]
+    if text.endswith(".toml") or Path(text).exists():
+        return site_from_toml(text)
+    raise InputError(f"unknown site {text!r}; known sites: {', '.join(site_ids())} "
+                     "(or give the path of a site TOML file)", field="site")

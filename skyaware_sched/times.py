@@ -1,0 +1,44 @@
+"""Parsing times given by users: ISO strings (UTC unless they say otherwise), JD, ``Time``."""
+from __future__ import annotations
+
+import re
+import warnings
+
+import numpy as np
+from astropy.time import Time
+
+from .errors import InputError
+
+_TZ_SUFFIX = re.compile(r"(Z|[+-]\d\d:?\d\d)$")
+
+
+def parse_time(value, *, field: str = "time", file=None, row=None) -> Time:
+    """Return a UTC :class:`~astropy.time.Time` from a user value.
+
+    Accepts a ``Time``, an ISO 8601 string (``2027-03-15T06:00``; UTC unless it ends with
+    ``Z`` or an offset such as ``-07:00``), or a string/number JD (``JD2461480.5`` or a float
+    > 2e6). Raises :class:`InputError` naming ``field`` when the value cannot be read.
+    """
+    if isinstance(value, Time):
+        return value.utc
+    try:
+        if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
+            if value > 2.0e6:
+                return Time(float(value), format="jd", scale="utc")
+            raise ValueError("a bare number must be a Julian date (> 2,000,000)")
+        text = str(value).strip()
+        if text.upper().startswith("JD"):
+            return Time(float(text[2:]), format="jd", scale="utc")
+        match = _TZ_SUFFIX.search(text)
+        if match:
+            from datetime import datetime
+
+            dt = datetime.fromisoformat(text.replace("Z", "+00:00"))
+            return Time(dt, scale="utc")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return Time(text, format="isot" if "T" in text else None, scale="utc")
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"cannot read {value!r} as a time (expected ISO 8601 such as "
+                         f"2027-03-15T06:00, UTC unless an offset is given, or a JD): {exc}",
+                         file=file, row=row, field=field) from None
