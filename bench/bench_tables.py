@@ -1,0 +1,109 @@
+"""Lookup speed of the error tables, beside scipy's RegularGridInterpolator (baseline).
+
+    python bench/bench_tables.py [--instrument neid-hr --method none] [--n 1000000]
+
+Uses the packaged table when it exists, else a synthetic table of the shipped grid shape
+(V 0-16 x sky 14-24 x dv -60..60, 0.25 km/s within |dv| < 15). The baseline interpolates
+the same stored fields (linear, float64 as scipy requires) and applies the same flux laws.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def synthetic_table():
+    from skyaware_sched.tables import ErrorTable
+    from skyaware_sched.tables.build import assemble_table
+
+    vmag = np.arange(0, 16.01, 1.0)
+    sky = np.arange(14, 24.01, 1.0)
+    dv = np.concatenate([-np.arange(60, 15, -1.0), np.arange(-15, 15.01, 0.25),
+                         np.arange(16, 60.01, 1.0)])
+    V, S, D = np.meshgrid(vmag, sky, dv, indexing="ij")
+    r = 10 ** (-0.4 * (S - V))
+    bias = r * D * np.exp(-D ** 2 / (4 * 2.8 ** 2)) * 700
+    var_sky = 4e-6 * 10 ** (-0.4 * S) * 10 ** (0.8 * V)
+    var_read = 1e-9 * 10 ** (0.8 * V)
+    floor = np.sqrt(2.5e-3 * 10 ** (0.4 * vmag) + 4e-8 * 10 ** (0.8 * vmag))
+    arrays, meta = assemble_table(
+        instrument="synthetic", method="none", vmag=vmag, sky_sb=sky, dv_kms=dv, bias_ms=bias,
+        variances_ms2={"var_sky_photon_ms2": var_sky, "var_read_ms2": var_read},
+        floor_ms=floor, exptime_s=1200.0, simulator={}, engine="analytic-test", seed=0,
+        realizations=0, source="analytic-test (benchmark only)")
+    return ErrorTable(arrays, meta)
+
+
+def scipy_lookup(table, rgis, V, S, D):
+    pts = np.stack([np.clip(V, table.vmag[0], table.vmag[-1]),
+                    np.clip(S, table.sky_sb[0], table.sky_sb[-1]),
+                    np.clip(D, table.dv_kms[0], table.dv_kms[-1])], axis=1)
+    var = np.zeros(V.size)
+    bias = None
+    for name, rgi in rgis.items():
+        f = table.fields[name]
+        scale = 10 ** (-0.4 * (f["star_flux_power"] * V + f["sky_flux_power"] * S))
+        val = rgi(pts) * scale
+        if name == "bias_norm":
+            bias = np.where(np.abs(D) > table.dv_kms[-1], 0.0, val)
+        else:
+            var += val
+    sigma = np.sqrt(var)
+    return bias, sigma, np.abs(bias) + sigma
+
+
+def best_of(fn, repeat):
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--instrument", default="neid-hr")
+    ap.add_argument("--method", default="none")
+    ap.add_argument("--n", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args(argv)
+    from scipy.interpolate import RegularGridInterpolator
+
+    from skyaware_sched.tables import available_tables, load_table
+
+    if (args.instrument, args.method) in available_tables():
+        table = load_table(args.instrument, args.method)
+        label = f"packaged {args.instrument}/{args.method}"
+    else:
+        table = synthetic_table()
+        label = "synthetic table of the shipped grid shape (no packaged table found)"
+    rng = np.random.default_rng(0)
+    n = args.n
+    V = rng.uniform(0, 16, n)
+    S = rng.uniform(14, 24, n)
+    D = rng.uniform(-60, 60, n)
+    table.lookup(V[:1000], S[:1000], D[:1000])  # warm up
+    t_ours = best_of(lambda: table.lookup(V, S, D), args.repeat)
+    t_exp = best_of(lambda: table.lookup(V, S, D, exptime_s=900.0), args.repeat)
+    rgis = {name: RegularGridInterpolator((table.vmag, table.sky_sb, table.dv_kms),
+                                          table.arrays[name].astype(np.float64))
+            for name in table.fields}
+    t_scipy = best_of(lambda: scipy_lookup(table, rgis, V, S, D), max(1, args.repeat // 2))
+    ours = table.lookup(V, S, D)
+    _, _, ref_total = scipy_lookup(table, rgis, V, S, D)
+    rel = np.max(np.abs(ours.total_ms - ref_total) / np.maximum(np.abs(ref_total), 1e-12))
+    shape = "x".join(str(s) for s in table.shape)
+    print(f"table: {label}, grid {shape}, fields {list(table.fields)}")
+    print(f"query: {n} random points (V 0-16, sky 14-24, dv -60..60 km/s)")
+    print(f"skyaware lookup       : {t_ours * 1e3:8.1f} ms  {n / t_ours / 1e6:7.2f} M lookups/s")
+    print(f"  with exptime_s      : {t_exp * 1e3:8.1f} ms  {n / t_exp / 1e6:7.2f} M lookups/s")
+    print(f"scipy RGI (baseline)  : {t_scipy * 1e3:8.1f} ms  {n / t_scipy / 1e6:7.2f} M lookups/s")
+    print(f"speed-up over scipy   : {t_scipy / t_ours:8.1f} x")
+    print(f"max rel. difference of total_ms vs scipy: {rel:.2e} (float32 vs float64)")
+
+
+if __name__ == "__main__":
+    main()

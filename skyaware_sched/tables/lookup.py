@@ -1,0 +1,403 @@
+"""Error tables in memory: :class:`ErrorTable` and its fast vectorised lookup.
+
+What is stored (per instrument and correction method, on a regular (V, sky, dv) grid at the
+instrument's standard exposure time ``t0`` and reference conditions):
+
+- ``bias_norm`` = bias_ms / (F_sky / F_star), with F = 10**(-0.4 m) (``vmag`` for the star,
+  ``sky_sb`` for the solar-type sky). To first order in the flux ratio the bias is linear in
+  F_sky / F_star (peak pulling, FACTS 2: dRV = f dv exp(-dv^2 / 4 s^2), f = flux ratio x
+  contrast ratio), so ``bias_norm`` is nearly flat in V and sky and interpolates accurately
+  on a coarse magnitude grid;
+- the variance components of sigma (DESIGN.md, interfaces.md "Simulator grid API"), each
+  divided by its flux law: ``var_sky_photon`` ~ F_sky / F_star^2 / t, ``var_read`` ~
+  1 / F_star^2 / t^2, ``var_star`` ~ 1 / F_star / t (absent when zero everywhere);
+- ``floor_ms`` on the V axis, with a two-term model floor^2 = a / F_star + b / F_star^2 at
+  t0 fitted by the builder (star photons ~1/t, read noise ~1/t^2) for exposure-time scaling.
+
+Each field's flux and exposure-time exponents are part of the metadata (``fields``), so the
+lookup applies the law written in the file, not one hard-wired here.
+
+Lookup: trilinear interpolation of the normalised fields on the grid (custom index
+arithmetic, float32, chunked so temporaries stay in cache), then the flux laws applied with
+the REAL V and sky. Out-of-grid policy (documented in docs/tables.md; always flagged):
+
+- V or sky outside the grid: the normalised fields are taken at the nearest grid edge and
+  the physical scalings above carry the value beyond it (bias ~ 10**(-0.4 (sky - V)) at fixed
+  dv, variances by their laws). Flags ``VMAG_BRIGHT``, ``VMAG_FAINT``, ``SKY_FAINT``.
+- Sky brighter than the grid (``SKY_BRIGHT``), or a sky/star flux ratio larger than anywhere
+  on the grid, is beyond the small-ratio regime the scaling relies on: flagged ``UNSAFE``
+  (the scaled value is still returned; callers must treat it as infeasible).
+- |dv| beyond the grid (``DV_FAR``): the bias is 0 (no overlap of the CCF peaks) and the
+  variances take their values at the grid's |dv| edge (far field).
+- Non-finite inputs give NaN outputs and ``NONFINITE | UNSAFE``.
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import resources
+
+import numpy as np
+
+from ..errors import InputError
+from .format import AXES, FLOOR_ARRAY, TableError, read_table_bytes, read_table_file
+
+_LN10_04 = np.float32(0.4 * np.log(10.0))
+CHUNK = 1 << 15
+PACKAGE_DATA = "skyaware_sched.error_tables"
+
+
+class LookupFlag(enum.IntFlag):
+    """Bit flags returned by :meth:`ErrorTable.lookup` (uint8 array)."""
+
+    OK = 0
+    VMAG_BRIGHT = 1   #: V brighter than the grid: edge values scaled by the flux laws
+    VMAG_FAINT = 2    #: V fainter than the grid: edge values scaled by the flux laws
+    SKY_FAINT = 4     #: sky fainter than the grid: edge values scaled by the flux laws
+    SKY_BRIGHT = 8    #: sky brighter than the grid (always with UNSAFE)
+    DV_FAR = 16       #: |dv| beyond the grid: bias 0, far-field sigma
+    UNSAFE = 32       #: outside the regime the extrapolation is valid in: do not schedule
+    NONFINITE = 64    #: a non-finite input: outputs are NaN
+
+
+def table_filename(instrument: str, method: str) -> str:
+    """File name of a packaged table: ``<instrument>__<method>.npz``."""
+    return f"{instrument}__{method}.npz"
+
+
+class _Axis:
+    """Locate points on one grid axis: cell index ``i`` and fraction ``t`` in [0, 1].
+
+    Uniform axes use ``(x - x0) / h`` directly; piecewise-uniform ones (dv: fine near 0,
+    coarse beyond) map a fine lattice (step = smallest node spacing) to cells through a small
+    lookup array, so locating never needs a search. Points outside are clamped to the edge.
+    """
+
+    def __init__(self, nodes: np.ndarray):
+        nodes = np.asarray(nodes, dtype=np.float64)
+        self.nodes = nodes
+        self.n = nodes.size
+        self.lo, self.hi = float(nodes[0]), float(nodes[-1])
+        steps = np.diff(nodes)
+        h = float(steps.min())
+        lattice = (nodes - nodes[0]) / h
+        self.uniform = bool(np.allclose(steps, h, rtol=1e-9, atol=0))
+        on_lattice = np.allclose(lattice, np.round(lattice), rtol=0, atol=1e-6)
+        if not on_lattice:
+            raise TableError("grid nodes must lie on a lattice of the smallest spacing "
+                             "(piecewise-uniform axis)")
+        self.lo32, self.hi32 = np.float32(self.lo), np.float32(self.hi)
+        self.inv_h = np.float32(1.0 / h)
+        if self.uniform:
+            self.lut = None
+        else:
+            n_lat = int(round(lattice[-1]))
+            cell_of_lattice = np.searchsorted(np.round(lattice), np.arange(n_lat), side="right") - 1
+            self.lut = np.clip(cell_of_lattice, 0, self.n - 2).astype(np.intp)
+            self.n_lat = n_lat
+            self.nodes32 = nodes.astype(np.float32)
+            self.inv_w32 = (1.0 / steps).astype(np.float32)
+
+    def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xc = np.fmin(np.fmax(x, self.lo32), self.hi32)  # fmax/fmin also map NaN to an edge
+        u = (xc - self.lo32) * self.inv_h
+        k = u.astype(np.intp)
+        if self.lut is None:
+            np.minimum(k, self.n - 2, out=k)
+            t = u - k.astype(np.float32)
+            return k, t
+        np.minimum(k, self.n_lat - 1, out=k)
+        i = self.lut[k]
+        t = (xc - self.nodes32[i]) * self.inv_w32[i]
+        return i, t
+
+
+@dataclass
+class LookupResult:
+    """Output of :meth:`ErrorTable.lookup`; arrays have the broadcast input shape (float32).
+
+    ``bias_ms`` signed contamination bias, ``sigma_ms`` the scatter contamination and its
+    correction add, ``total_ms`` = |bias| + sigma (the contamination error the budget
+    applies to), ``floor_ms`` the star's own photon + read noise (beside it, never inside),
+    ``flags`` :class:`LookupFlag` bits (uint8), ``variance_ms2`` the components of sigma^2.
+    """
+
+    bias_ms: np.ndarray
+    sigma_ms: np.ndarray
+    total_ms: np.ndarray
+    floor_ms: np.ndarray
+    flags: np.ndarray
+    variance_ms2: dict = field(default_factory=dict)
+
+    def __getitem__(self, key):
+        return getattr(self, key)
+
+    def keys(self):
+        return ("bias_ms", "sigma_ms", "total_ms", "floor_ms", "flags")
+
+
+class ErrorTable:
+    """One instrument x correction method contamination-error table (see module doc)."""
+
+    def __init__(self, arrays: dict[str, np.ndarray], metadata: dict, *, source: str = ""):
+        self.metadata = metadata
+        self.source = source
+        self.instrument = metadata["instrument"]
+        self.method = metadata["method"]
+        self.exptime_s = float(metadata["exptime_s"])
+        self.vmag = np.asarray(arrays["vmag"], dtype=np.float64)
+        self.sky_sb = np.asarray(arrays["sky_sb"], dtype=np.float64)
+        self.dv_kms = np.asarray(arrays["dv_kms"], dtype=np.float64)
+        self.shape = (self.vmag.size, self.sky_sb.size, self.dv_kms.size)
+        self.fields = {f["name"]: dict(f) for f in metadata["fields"]}
+        self.arrays = {name: np.asarray(arrays[name], dtype=np.float32) for name in self.fields}
+        self.floor_grid_ms = np.asarray(arrays[FLOOR_ARRAY], dtype=np.float32)
+        fm = metadata.get("floor_model", {})
+        self._floor_a = float(fm.get("star_var_coeff", 0.0))
+        self._floor_b = float(fm.get("read_var_coeff", 0.0))
+        try:
+            self._axes = [_Axis(self.vmag), _Axis(self.sky_sb), _Axis(self.dv_kms)]
+        except TableError as exc:
+            raise TableError(exc.reason, file=source or None) from None
+        self._prepare_kernel()
+        fstar = 10.0 ** (-0.4 * self.vmag)
+        model = np.sqrt(self._floor_a / fstar + self._floor_b / fstar ** 2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            corr = np.where(model > 0, self.floor_grid_ms / model, 1.0)
+        self._floor_corr = corr.astype(np.float32)
+        # the largest sky/star flux ratio covered (in magnitudes: smallest sky - V)
+        self._min_contrast_mag = float(self.sky_sb[0] - self.vmag[-1])
+        self._dv_max = np.float32(min(-self.dv_kms[0], self.dv_kms[-1]))
+
+    # -- construction ---------------------------------------------------------------------
+    @classmethod
+    def from_file(cls, path) -> "ErrorTable":
+        arrays, metadata = read_table_file(path)
+        return cls(arrays, metadata, source=str(path))
+
+    def _prepare_kernel(self):
+        """Flat float32 copies of the fields and the 8 corner offsets of a grid cell."""
+        names = list(self.fields)
+        self._kernel_names = names
+        self._flat = [np.ascontiguousarray(self.arrays[name]).reshape(-1) for name in names]
+        n_v, n_s, n_d = self.shape
+        self._offsets = (0, 1, n_d, n_d + 1, n_s * n_d, n_s * n_d + 1,
+                         n_s * n_d + n_d, n_s * n_d + n_d + 1)
+        self._laws = []
+        for k, name in enumerate(names):
+            f = self.fields[name]
+            self._laws.append((k, name, float(f["star_flux_power"]),
+                               float(f["sky_flux_power"]), float(f["exptime_power"])))
+
+    # -- lookup ---------------------------------------------------------------------------
+    def lookup(self, vmag, sky_sb, dv_kms, exptime_s=None, *, nonsolar_sb=None) -> LookupResult:
+        """Contamination bias, sigma, total and floor for broadcast arrays of inputs.
+
+        Parameters
+        ----------
+        vmag : array_like
+            Star V magnitude (catalogue V; the table's reference airmass and seeing apply).
+        sky_sb : array_like
+            Solar-type sky brightness at the fibre, V mag/arcsec^2.
+        dv_kms : array_like
+            Contaminant minus star velocity, km/s.
+        exptime_s : array_like, optional
+            Exposure time, s (default: the table's standard exposure time). Bias does not
+            depend on it; variances scale by their exposure-time exponents.
+        nonsolar_sb : array_like, optional
+            Non-solar sky (airglow, city light) in V mag/arcsec^2: adds photon noise only,
+            as the sky-photon variance per unit sky flux (DESIGN.md).
+        """
+        inputs = [vmag, sky_sb, dv_kms]
+        if exptime_s is not None:
+            inputs.append(exptime_s)
+        if nonsolar_sb is not None:
+            inputs.append(nonsolar_sb)
+        arrs = np.broadcast_arrays(*[np.asarray(a, dtype=np.float32) for a in inputs])
+        shape = arrs[0].shape
+        flat = [np.ascontiguousarray(a).reshape(-1) for a in arrs]
+        V, S, D = flat[:3]
+        T = flat[3] if exptime_s is not None else None
+        NS = flat[-1] if nonsolar_sb is not None else None
+        if T is not None and not np.all(T[np.isfinite(T)] > 0):
+            raise InputError("exposure time must be > 0 s", field="exptime_s")
+        n = V.size
+        out = {k: np.empty(n, dtype=np.float32) for k in ("bias_ms", "sigma_ms", "total_ms",
+                                                          "floor_ms")}
+        var_out = {name[:-5] + "_ms2": np.empty(n, dtype=np.float32)
+                   for name in self._kernel_names if name != "bias_norm"}
+        flags = np.empty(n, dtype=np.uint8)
+        for s in range(0, n, CHUNK):
+            e = min(n, s + CHUNK)
+            self._lookup_chunk(V[s:e], S[s:e], D[s:e], None if T is None else T[s:e],
+                               None if NS is None else NS[s:e],
+                               {k: v[s:e] for k, v in out.items()},
+                               {k: v[s:e] for k, v in var_out.items()}, flags[s:e])
+        res = {k: v.reshape(shape) for k, v in out.items()}
+        return LookupResult(flags=flags.reshape(shape),
+                            variance_ms2={k: v.reshape(shape) for k, v in var_out.items()}, **res)
+
+    def _lookup_chunk(self, V, S, D, T, NS, out, var_out, flags):
+        (iv, tv), (is_, ts), (id_, td) = (ax.locate(x) for ax, x in zip(self._axes, (V, S, D)))
+        n_s, n_d = self.shape[1], self.shape[2]
+        base = (iv * n_s + is_) * n_d + id_
+        corners = [base + off for off in self._offsets]
+        vals = []
+        for flat in self._flat:
+            c = [np.take(flat, idx) for idx in corners]
+            # trilinear: along dv, then sky, then V
+            c00 = c[0] + td * (c[1] - c[0])
+            c01 = c[2] + td * (c[3] - c[2])
+            c10 = c[4] + td * (c[5] - c[4])
+            c11 = c[6] + td * (c[7] - c[6])
+            c0 = c00 + ts * (c01 - c00)
+            c1 = c10 + ts * (c11 - c10)
+            vals.append(c0 + tv * (c1 - c0))
+        # flux factors: x = 1/F_star = 10**(0.4 V), y = F_sky = 10**(-0.4 S)
+        x = np.exp(_LN10_04 * V)
+        y = np.exp(-_LN10_04 * S)
+        powers = {}
+
+        def power(base_arr, key, p):
+            if p == 0:
+                return None
+            if float(p).is_integer() and 0 < p <= 2:
+                if (key, p) not in powers:
+                    powers[(key, p)] = base_arr if p == 1 else base_arr * base_arr
+                return powers[(key, p)]
+            return np.exp(np.float32(p) * np.log(base_arr))
+
+        rt = None if T is None else np.float32(self.exptime_s) / T   # t0 / t
+        var_total = np.zeros(V.size, dtype=np.float32)
+        for k, name, p_star, p_sky, p_t in self._laws:
+            # physical = stored * F_star**p_star * F_sky**p_sky * (t/t0)**p_t
+            val = vals[k]
+            fx, fy = power(x, "x", -p_star), power(y, "y", p_sky)
+            if fx is not None:
+                val *= fx
+            if fy is not None:
+                val *= fy
+            if rt is not None and p_t != 0.0:
+                val *= rt if p_t == -1.0 else rt ** np.float32(-p_t)
+            if name == "bias_norm":
+                out["bias_ms"][...] = val
+                out["bias_ms"][np.abs(D) > self._dv_max] = 0.0
+                continue
+            if NS is not None and name == "var_sky_photon_norm":
+                val *= 1.0 + np.exp(-_LN10_04 * (NS - S))
+            var_out[name[:-5] + "_ms2"][...] = val
+            var_total += val
+        np.sqrt(var_total, out=out["sigma_ms"])
+        np.add(np.abs(out["bias_ms"]), out["sigma_ms"], out=out["total_ms"])
+
+        # floor: model sqrt(a/F + b/F^2) (F = star flux) times the tabulated correction
+        a = np.float32(self._floor_a) * x
+        b = np.float32(self._floor_b) * x * x
+        if rt is not None:
+            a *= rt
+            b *= rt * rt
+        c = self._floor_corr
+        corr = c[iv] + tv * (c[iv + 1] - c[iv])
+        np.multiply(np.sqrt(a + b), corr, out=out["floor_ms"])
+
+        # flags
+        ax_v, ax_s = self._axes[0], self._axes[1]
+        flags[...] = (V < ax_v.lo32) * np.uint8(LookupFlag.VMAG_BRIGHT)
+        flags |= (V > ax_v.hi32) * np.uint8(LookupFlag.VMAG_FAINT)
+        flags |= (S > ax_s.hi32) * np.uint8(LookupFlag.SKY_FAINT)
+        bright = S < ax_s.lo32
+        flags |= bright * np.uint8(LookupFlag.SKY_BRIGHT | LookupFlag.UNSAFE)
+        flags |= ((S - V) < np.float32(self._min_contrast_mag)) * np.uint8(LookupFlag.UNSAFE)
+        flags |= (np.abs(D) > self._dv_max) * np.uint8(LookupFlag.DV_FAR)
+        finite = np.isfinite(V) & np.isfinite(S) & np.isfinite(D)
+        if T is not None:
+            finite &= np.isfinite(T)
+        if NS is not None:
+            finite &= ~np.isnan(NS)
+        if not finite.all():
+            bad = ~finite
+            flags[bad] = LookupFlag.NONFINITE | LookupFlag.UNSAFE
+            for arr in list(out.values()) + list(var_out.values()):
+                arr[bad] = np.nan
+
+    # -- whole-grid views -----------------------------------------------------------------
+    def grid_values(self, exptime_s=None) -> dict[str, np.ndarray]:
+        """Physical values on the grid nodes, each (n_vmag, n_sky, n_dv) (floor: (n_vmag,))."""
+        V, S, D = np.meshgrid(self.vmag, self.sky_sb, self.dv_kms, indexing="ij")
+        res = self.lookup(V, S, D, exptime_s)
+        out = {"bias_ms": res.bias_ms, "sigma_ms": res.sigma_ms, "total_ms": res.total_ms,
+               "floor_ms": res.floor_ms[:, 0, 0]}
+        out.update(res.variance_ms2)
+        return out
+
+    def worst_case(self, exptime_s=None) -> dict[str, np.ndarray]:
+        """The paper's figure of merit per (V, sky): max over dv of |bias| + sigma.
+
+        Returns ``total_ms`` (n_vmag, n_sky), the ``dv_kms`` where it occurs, ``bias_ms`` and
+        ``sigma_ms`` there, and ``floor_ms`` (n_vmag,).
+        """
+        g = self.grid_values(exptime_s)
+        k = np.argmax(g["total_ms"], axis=2)
+        take = lambda a: np.take_along_axis(a, k[..., None], axis=2)[..., 0]  # noqa: E731
+        return {"total_ms": take(g["total_ms"]), "bias_ms": take(g["bias_ms"]),
+                "sigma_ms": take(g["sigma_ms"]), "dv_kms": self.dv_kms[k],
+                "floor_ms": g["floor_ms"]}
+
+    def summary(self) -> dict:
+        """A short description for ``skyaware-sched tables show``."""
+        wc = self.worst_case()
+        i, j = np.unravel_index(np.argmax(wc["total_ms"]), wc["total_ms"].shape)
+        m = self.metadata
+        return {
+            "instrument": self.instrument, "method": self.method, "source": m["source"],
+            "engine": m["engine"], "seed": m["seed"], "realizations": m["realizations"],
+            "exptime_s": self.exptime_s, "package_version": m["package_version"],
+            "checksum": m["checksum"], "file": self.source,
+            "grid": {"vmag": [self.vmag[0], self.vmag[-1], self.vmag.size],
+                     "sky_sb": [self.sky_sb[0], self.sky_sb[-1], self.sky_sb.size],
+                     "dv_kms": [self.dv_kms[0], self.dv_kms[-1], self.dv_kms.size]},
+            "fields": list(self.fields),
+            "worst_total_ms": float(wc["total_ms"][i, j]),
+            "worst_at": {"vmag": float(self.vmag[i]), "sky_sb": float(self.sky_sb[j]),
+                         "dv_kms": float(wc["dv_kms"][i, j])},
+        }
+
+
+@lru_cache(maxsize=64)
+def _load_packaged(instrument: str, method: str) -> ErrorTable:
+    name = table_filename(instrument, method)
+    res = resources.files(PACKAGE_DATA).joinpath(name)
+    if not res.is_file():
+        known = ", ".join(f"{i}/{m}" for i, m in available_tables()) or "none"
+        raise InputError(f"no packaged error table for instrument '{instrument}' and method "
+                         f"'{method}' (available: {known})", field="instrument/method")
+    arrays, metadata = read_table_bytes(res.read_bytes(), file=f"{PACKAGE_DATA}/{name}")
+    if metadata["instrument"] != instrument or metadata["method"] != method:
+        raise TableError(f"table holds {metadata['instrument']}/{metadata['method']}, not "
+                         f"{instrument}/{method}", file=name)
+    return ErrorTable(arrays, metadata, source=f"{PACKAGE_DATA}/{name}")
+
+
+def available_tables() -> list[tuple[str, str]]:
+    """(instrument, method) pairs of the packaged tables."""
+    out = []
+    for res in resources.files(PACKAGE_DATA).iterdir():
+        if res.name.endswith(".npz") and "__" in res.name:
+            out.append(tuple(res.name[:-4].split("__", 1)))
+    return sorted(out)
+
+
+def load_table(instrument: str, method: str, *, path=None) -> ErrorTable:
+    """The packaged table for ``instrument`` and correction ``method`` (cached), or a file.
+
+    Raises :class:`~skyaware_sched.tables.format.TableError` (an InputError) for a corrupt,
+    edited or schema-mismatched file.
+    """
+    if path is not None:
+        table = ErrorTable.from_file(path)
+        if table.instrument != instrument or table.method != method:
+            raise TableError(f"table holds {table.instrument}/{table.method}, not "
+                             f"{instrument}/{method}", file=path)
+        return table
+    return _load_packaged(str(instrument), str(method))
