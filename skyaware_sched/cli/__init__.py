@@ -16,6 +16,8 @@ from ..errors import InputError
 # Subcommand modules, in the order ``--help`` lists them.
 COMMAND_MODULES = [
     "sites",
+    "sky",
+    "demo",
 ]
 
 

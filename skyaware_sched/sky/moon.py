@@ -14,9 +14,9 @@ Choices (see docs/sky.md):
   Rayleigh + 6.2e7 / rho^2 for 0.25 < rho <= 10 deg (KS91 eq. 19's Mie forward peak) and
   the value at 0.25 deg (the Moon's radius) below; that form gives the public check value
   7216 nL at rho = 5 deg (the exponential gives 3741 nL). skycalc's switch at 10 deg is a
-  0.16 mag jump (the two aerosol terms cross at rho = 8.7 deg). ``small_separation``:
+  0.16 mag jump (the two aerosol terms cross at rho = 8.45 deg). ``small_separation``:
   ``"continuous"`` (default) takes the larger of the two aerosol terms below 10 deg:
-  identical to skycalc below 8.7 deg and to KS91 eq. 21 from 8.7 deg up, continuous and
+  identical to skycalc below 8.45 deg and to KS91 eq. 21 from 8.45 deg up, continuous and
   monotonic; ``"skycalc"`` reproduces skycalc exactly (with its jump); ``"ks91"`` keeps
   eq. 21 everywhere (as specsim does).
 - Opposition effect. Near full Moon the Moon is brighter than eq. 20 (KS91 p. 1035;

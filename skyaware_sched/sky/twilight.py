@@ -68,7 +68,7 @@ def twilight_zenith_nl(sun_alt_deg):
 
 def twilight_nl(sun_alt_deg, target_zenith_deg, azimuth_from_sun_deg):
     """Twilight at a target (nL): zenith value x the airmass and azimuth terms (module)."""
-    x = np.minimum(kasten_young_airmass(target_zenith_deg), TWILIGHT_MAX_AIRMASS) - 1.0
+    x = np.clip(kasten_young_airmass(target_zenith_deg), 1.0, TWILIGHT_MAX_AIRMASS) - 1.0
     cos_daz = np.cos(np.radians(np.asarray(azimuth_from_sun_deg, dtype=float)))
     log_factor = TWILIGHT_AIRMASS_TERM * x + TWILIGHT_AZIMUTH_TERM * np.maximum(cos_daz, 0.0) * x
     return twilight_zenith_nl(sun_alt_deg) * 10.0 ** log_factor
