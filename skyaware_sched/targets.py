@@ -126,8 +126,9 @@ class TargetList:
 
     Attributes (arrays of length n): ``names`` (str), ``coords`` (SkyCoord with distance,
     pm_ra_cosdec, pm_dec, radial_velocity and obstime = catalogue epoch), ``vmag``,
-    ``rv_kms``, ``rv_err_kms`` (float, NaN where unknown), ``rv_known``, ``vmag_known``
-    (bool), ``exptime_s``, ``priority``, ``visits``, ``min_separation_h``; ``table`` is a
+    ``rv_kms``, ``rv_err_kms`` (float, NaN where unknown), ``rv_known``, ``vmag_known``,
+    ``parallax_known`` (bool; without a parallax the SkyCoord distance is a 100 kpc
+    placeholder and the velocity code ignores it), ``exptime_s``, ``priority``, ``visits``, ``min_separation_h``; ``table`` is a
     pandas DataFrame with one row a target (canonical columns first); ``source`` the file.
     """
 
@@ -145,6 +146,8 @@ class TargetList:
         self.rv_err_kms = t["rv_err_kms"].to_numpy(dtype=float)
         self.rv_known = np.isfinite(self.rv_kms)
         self.vmag_known = np.isfinite(self.vmag)
+        plx = t["parallax"].to_numpy(dtype=float)
+        self.parallax_known = np.isfinite(plx) & (plx > 0)
         self.exptime_s = t["exptime_s"].to_numpy(dtype=float)
         self.priority = t["priority"].to_numpy(dtype=float)
         self.visits = t["visits"].to_numpy(dtype=int)
