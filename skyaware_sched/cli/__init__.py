@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "sites",
     "sky",
     "demo",
+    "velocity",
 ]
 
 
