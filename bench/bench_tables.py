@@ -45,7 +45,8 @@ def scipy_lookup(table, rgis, V, S, D):
     for name, rgi in rgis.items():
         f = table.fields[name]
         scale = 10 ** (-0.4 * (f["star_flux_power"] * V + f["sky_flux_power"] * S))
-        val = rgi(pts) * scale
+        val = rgi(pts)
+        val = np.exp(val) * scale if f.get("interpolation") == "log" else val * scale
         if name == "bias_norm":
             bias = np.where(np.abs(D) > table.dv_kms[-1], 0.0, val)
         else:

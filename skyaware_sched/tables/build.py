@@ -13,27 +13,53 @@ from .. import __version__
 from ..errors import InputError
 from .format import FLOOR_ARRAY, KIND, SCHEMA_VERSION
 
-#: Flux and exposure-time laws of the stored fields (interfaces.md "Simulator grid API"):
-#: physical = stored * F_star**star_flux_power * F_sky**sky_flux_power * (t/t0)**exptime_power,
-#: with F = 10**(-0.4 mag).
+#: Laws of the stored fields (interfaces.md "Simulator grid API", simulate/engines.py):
+#: physical = stored * rho**p * F_star**star_power * (t/t0)**exptime_power with rho = F_sky /
+#: F_star and F = 10**(-0.4 mag); p (``rho_power``) is measured per table at the grid's
+#: small-rho edge (default below if it cannot be). In the file the law is written as
+#: star_flux_power = star_power - p, sky_flux_power = p.
 FIELD_LAWS = {
-    "bias_ms": dict(name="bias_norm", unit="m/s", star_flux_power=-1.0, sky_flux_power=1.0,
-                    exptime_power=0.0,
-                    doc="signed bias / (F_sky/F_star): linear in the flux ratio (FACTS 2)"),
-    "var_sky_photon_ms2": dict(name="var_sky_photon_norm", unit="(m/s)^2",
-                               star_flux_power=-2.0, sky_flux_power=1.0, exptime_power=-1.0,
-                               doc="sky photon noise (science + sky fibre): F_sky/F_star^2/t"),
-    "var_read_ms2": dict(name="var_read_norm", unit="(m/s)^2", star_flux_power=-2.0,
-                         sky_flux_power=0.0, exptime_power=-2.0,
-                         doc="read noise a correction adds: 1/F_star^2/t^2"),
-    "var_star_ms2": dict(name="var_star_norm", unit="(m/s)^2", star_flux_power=-1.0,
-                         sky_flux_power=0.0, exptime_power=-1.0,
-                         doc="star photons a correction mixes in: 1/F_star/t"),
+    "bias_ms": dict(name="bias_norm", unit="m/s", star_power=0.0, rho_power=1.0,
+                    exptime_power=0.0, interpolation="linear",
+                    doc="signed bias / rho**p: linear in the flux ratio rho uncorrected "
+                        "(FACTS 2)"),
+    "var_sky_photon_ms2": dict(name="var_sky_photon_norm", unit="(m/s)^2", star_power=-1.0,
+                               rho_power=1.0, exptime_power=-1.0, interpolation="log",
+                               doc="ln(sky photon variance (science + sky fibre, bundle) / "
+                                   "(rho**p / F_star))"),
+    "var_read_ms2": dict(name="var_read_norm", unit="(m/s)^2", star_power=-2.0, rho_power=0.0,
+                         exptime_power=-2.0, interpolation="log",
+                         doc="ln(read-noise variance / (rho**p / F_star^2))"),
+    "var_star_ms2": dict(name="var_star_norm", unit="(m/s)^2", star_power=-1.0, rho_power=0.0,
+                         exptime_power=-1.0, interpolation="log",
+                         doc="ln(star-photon variance a correction mixes in / "
+                             "(rho**p / F_star))"),
 }
+_LOG_FLOOR = 1e-300
 
 
 def _flux(mag):
     return 10.0 ** (-0.4 * np.asarray(mag, dtype=np.float64))
+
+
+def measure_rho_power(base: np.ndarray, rho: np.ndarray, *, default: float) -> float:
+    """Power p of rho at the grid's small-rho edge: slope of log max_dv |base| vs log rho.
+
+    ``base`` (n_vmag, n_sky, n_dv) is a field with its star-flux law divided out, ``rho``
+    (n_vmag, n_sky, 1). Uses the two smallest-rho cells (brightest star, faintest skies);
+    rounded to the nearest integer when within 0.1 of it; ``default`` if not measurable.
+    """
+    amp = np.max(np.abs(base), axis=2)
+    r = rho[..., 0]
+    flat = np.argsort(r, axis=None)[:2]
+    (i0, j0), (i1, j1) = (np.unravel_index(k, r.shape) for k in flat)
+    a0, a1 = amp[i0, j0], amp[i1, j1]
+    if not (a0 > 0 and a1 > 0) or r[i0, j0] == r[i1, j1]:
+        return float(default)
+    p = float(np.log(a1 / a0) / np.log(r[i1, j1] / r[i0, j0]))
+    if not np.isfinite(p) or not -1.0 <= p <= 4.0:
+        return float(default)
+    return float(round(p)) if abs(p - round(p)) < 0.1 else round(p, 3)
 
 
 def fit_floor_model(vmag: np.ndarray, floor_ms: np.ndarray) -> dict:
@@ -78,6 +104,7 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
     arrays = {"vmag": vmag, "sky_sb": sky_sb, "dv_kms": dv_kms}
     fields = []
     total_var = np.zeros(shape)
+    rho = _flux(S) / _flux(V)
     for key in ("bias_ms", "var_sky_photon_ms2", "var_read_ms2", "var_star_ms2"):
         value = bias if key == "bias_ms" else variances_ms2.get(key)
         if value is None:
@@ -91,10 +118,17 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
             total_var = total_var + value
             if not np.any(value > 0):
                 continue
-        law = FIELD_LAWS[key]
-        norm = value / (_flux(V) ** law["star_flux_power"] * _flux(S) ** law["sky_flux_power"])
+        law = dict(FIELD_LAWS[key])
+        base = value / _flux(V) ** law["star_power"]          # a function of (rho, dv)
+        p = measure_rho_power(base, rho, default=law["rho_power"])
+        law["rho_power"] = p
+        norm = base / rho ** p
+        if law["interpolation"] == "log":
+            norm = np.log(np.maximum(norm, _LOG_FLOOR))
         arrays[law["name"]] = norm.astype(np.float32)
-        fields.append({"quantity": key, **law})
+        star_power = law.pop("star_power")
+        fields.append({"quantity": key, "star_flux_power": star_power - p,
+                       "sky_flux_power": p, **law})
     if sigma_ms is not None:
         sig = np.asarray(sigma_ms, dtype=np.float64)
         dev = np.abs(np.sqrt(total_var) - sig)

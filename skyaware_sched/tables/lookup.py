@@ -3,14 +3,19 @@
 What is stored (per instrument and correction method, on a regular (V, sky, dv) grid at the
 instrument's standard exposure time ``t0`` and reference conditions):
 
-- ``bias_norm`` = bias_ms / (F_sky / F_star), with F = 10**(-0.4 m) (``vmag`` for the star,
-  ``sky_sb`` for the solar-type sky). To first order in the flux ratio the bias is linear in
-  F_sky / F_star (peak pulling, FACTS 2: dRV = f dv exp(-dv^2 / 4 s^2), f = flux ratio x
-  contrast ratio), so ``bias_norm`` is nearly flat in V and sky and interpolates accurately
-  on a coarse magnitude grid;
+- ``bias_norm`` = bias_ms / rho**p, rho = F_sky / F_star the sky/star flux ratio, F =
+  10**(-0.4 m) (``vmag`` for the star, ``sky_sb`` for the solar-type sky). Uncorrected, the
+  bias is linear in rho at small rho (peak pulling, FACTS 2: dRV = f dv exp(-dv^2 / 4 s^2),
+  f = flux ratio x contrast ratio), p = 1; a correction may leave a higher power. The
+  builder measures p at the grid's small-rho edge. ``bias_norm`` is then nearly flat in V
+  and sky and interpolates accurately on a coarse magnitude grid (linearly);
 - the variance components of sigma (DESIGN.md, interfaces.md "Simulator grid API"), each
-  divided by its flux law: ``var_sky_photon`` ~ F_sky / F_star^2 / t, ``var_read`` ~
-  1 / F_star^2 / t^2, ``var_star`` ~ 1 / F_star / t (absent when zero everywhere);
+  divided by its law and stored as a natural log (interpolated linearly in log, so any
+  power of rho is followed exactly): ``var_sky_photon`` ~ rho**p / F_star / t (p = 1),
+  ``var_read`` ~ rho**p / F_star^2 / t^2, ``var_star`` ~ rho**p / F_star / t (p measured;
+  components zero everywhere are absent). Since the simulator's means depend on (rho, dv)
+  only and its noise terms on rho divided by F_star or F_star^2 (simulate/engines.py), these
+  laws hold exactly in rho and t, and the stored fields are functions of rho and dv;
 - ``floor_ms`` on the V axis, with a two-term model floor^2 = a / F_star + b / F_star^2 at
   t0 fitted by the builder (star photons ~1/t, read noise ~1/t^2) for exposure-time scaling.
 
@@ -22,8 +27,9 @@ arithmetic, float32, chunked so temporaries stay in cache), then the flux laws a
 the REAL V and sky. Out-of-grid policy (documented in docs/tables.md; always flagged):
 
 - V or sky outside the grid: the normalised fields are taken at the nearest grid edge and
-  the physical scalings above carry the value beyond it (bias ~ 10**(-0.4 (sky - V)) at fixed
-  dv, variances by their laws). Flags ``VMAG_BRIGHT``, ``VMAG_FAINT``, ``SKY_FAINT``.
+  the physical laws above carry the value beyond it (bias ~ rho**p = 10**(-0.4 p (sky - V))
+  at fixed dv, variances by their laws). Flags ``VMAG_BRIGHT``, ``VMAG_FAINT``,
+  ``SKY_FAINT``.
 - Sky brighter than the grid (``SKY_BRIGHT``), or a sky/star flux ratio larger than anywhere
   on the grid, is beyond the small-ratio regime the scaling relies on: flagged ``UNSAFE``
   (the scaled value is still returned; callers must treat it as infeasible).
@@ -177,18 +183,26 @@ class ErrorTable:
         return cls(arrays, metadata, source=str(path))
 
     def _prepare_kernel(self):
-        """Flat float32 copies of the fields and the 8 corner offsets of a grid cell."""
+        """Per field, (value, next-dv value - value) pairs packed as complex64, so that one
+        gather returns both dv neighbours and the dv interpolation is one multiply-add; and
+        the offsets of the 4 (V, sky) corners of a cell."""
         names = list(self.fields)
         self._kernel_names = names
-        self._flat = [np.ascontiguousarray(self.arrays[name]).reshape(-1) for name in names]
+        self._pairs = []
+        for name in names:
+            f = self.arrays[name]
+            pair = np.zeros(self.shape + (2,), dtype=np.float32)
+            pair[..., 0] = f
+            pair[..., :-1, 1] = f[..., 1:] - f[..., :-1]
+            self._pairs.append(pair.reshape(-1, 2).view(np.complex64).ravel())
         n_v, n_s, n_d = self.shape
-        self._offsets = (0, 1, n_d, n_d + 1, n_s * n_d, n_s * n_d + 1,
-                         n_s * n_d + n_d, n_s * n_d + n_d + 1)
+        self._offsets = (0, n_d, n_s * n_d, n_s * n_d + n_d)
         self._laws = []
         for k, name in enumerate(names):
             f = self.fields[name]
-            self._laws.append((k, name, float(f["star_flux_power"]),
-                               float(f["sky_flux_power"]), float(f["exptime_power"])))
+            self._laws.append((k, name, np.float32(f["star_flux_power"]),
+                               np.float32(f["sky_flux_power"]), float(f["exptime_power"]),
+                               f.get("interpolation", "linear") == "log"))
 
     # -- lookup ---------------------------------------------------------------------------
     def lookup(self, vmag, sky_sb, dv_kms, exptime_s=None, *, nonsolar_sb=None) -> LookupResult:
@@ -242,42 +256,28 @@ class ErrorTable:
         (iv, tv), (is_, ts), (id_, td) = (ax.locate(x) for ax, x in zip(self._axes, (V, S, D)))
         n_s, n_d = self.shape[1], self.shape[2]
         base = (iv * n_s + is_) * n_d + id_
-        corners = [base + off for off in self._offsets]
+        corners = [base] + [base + off for off in self._offsets[1:]]
         vals = []
-        for flat in self._flat:
-            c = [np.take(flat, idx) for idx in corners]
-            # trilinear: along dv, then sky, then V
-            c00 = c[0] + td * (c[1] - c[0])
-            c01 = c[2] + td * (c[3] - c[2])
-            c10 = c[4] + td * (c[5] - c[4])
-            c11 = c[6] + td * (c[7] - c[6])
+        for pairs in self._pairs:
+            # trilinear: along dv (value + td * step), then sky, then V
+            c = []
+            for idx in corners:
+                p = np.take(pairs, idx).view(np.float32).reshape(-1, 2)
+                c.append(p[:, 0] + td * p[:, 1])
+            c00, c01, c10, c11 = c
             c0 = c00 + ts * (c01 - c00)
             c1 = c10 + ts * (c11 - c10)
             vals.append(c0 + tv * (c1 - c0))
-        # flux factors: x = 1/F_star = 10**(0.4 V), y = F_sky = 10**(-0.4 S)
-        x = np.exp(_LN10_04 * V)
-        y = np.exp(-_LN10_04 * S)
-        powers = {}
-
-        def power(base_arr, key, p):
-            if p == 0:
-                return None
-            if float(p).is_integer() and 0 < p <= 2:
-                if (key, p) not in powers:
-                    powers[(key, p)] = base_arr if p == 1 else base_arr * base_arr
-                return powers[(key, p)]
-            return np.exp(np.float32(p) * np.log(base_arr))
-
+        x = np.exp(_LN10_04 * V)  # 1 / F_star, for the floor
         rt = None if T is None else np.float32(self.exptime_s) / T   # t0 / t
         var_total = np.zeros(V.size, dtype=np.float32)
-        for k, name, p_star, p_sky, p_t in self._laws:
-            # physical = stored * F_star**p_star * F_sky**p_sky * (t/t0)**p_t
-            val = vals[k]
-            fx, fy = power(x, "x", -p_star), power(y, "y", p_sky)
-            if fx is not None:
-                val *= fx
-            if fy is not None:
-                val *= fy
+        for k, name, p_star, p_sky, p_t, is_log in self._laws:
+            # physical = stored * F_star**p_star * F_sky**p_sky * (t/t0)**p_t, F = 10**(-0.4 m)
+            arg = (p_star * V + p_sky * S) * (-_LN10_04)
+            if is_log:  # stored as ln(value / law): one exp gives the physical value
+                val = np.exp(vals[k] + arg)
+            else:
+                val = vals[k] * np.exp(arg)
             if rt is not None and p_t != 0.0:
                 val *= rt if p_t == -1.0 else rt ** np.float32(-p_t)
             if name == "bias_norm":
