@@ -232,7 +232,8 @@ class SunMoon:
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle between unit vectors along the last axis; atan2 form, accurate at 0 and 180."""
-    cross = np.linalg.norm(np.cross(a, b), axis=-1)
-    dot = np.sum(a * b, axis=-1)
-    return np.degrees(np.arctan2(cross, dot))
+    """Angle between unit vectors along the last axis from the chord, 2 asin(|a - b| / 2)
+    (accurate to ~1e-8 rad everywhere, unlike acos of the dot product near 0)."""
+    d = a - b
+    chord = np.sqrt(np.einsum("...i,...i->...", d, d))
+    return np.degrees(2.0 * np.arcsin(np.minimum(chord * 0.5, 1.0)))

@@ -1,7 +1,7 @@
 """``skyaware-sched demo``: the sky model through a bundled demo night (until the queue exists).
 
-The night of 2027-03-18 (local, MST) at Kitt Peak: a waxing gibbous Moon (~85% lit, full on
-2027-03-22) is up from the evening until ~03:30 local, so the night shows moonlit sky,
+The night of 2027-03-16 (local, MST) at Kitt Peak: a waxing gibbous Moon (67-69% lit, full
+on 2027-03-22) is up from the evening until ~03:20 local, so the night shows moonlit sky,
 moonset and dark sky. Eight well-known bright RV stars observable in March.
 """
 from __future__ import annotations

@@ -30,7 +30,7 @@ from ..sites import Site, load_site
 from .airmass import kasten_young_airmass
 from .darksky import ks91_dark_sky_nl, split_dark_sky
 from .moon import HORIZON_TAPER_DEG, ks91_moon_nl
-from .twilight import twilight_nl
+from .twilight import TWILIGHT_END_SUN_ALT_DEG, twilight_nl
 from .units import nl_to_sb
 from .zodiacal import ecliptic_lon_lat_deg, zodiacal_nl
 
@@ -132,8 +132,11 @@ class SkyModel:
                             small_separation=self.small_separation,
                             horizon_taper_deg=self.horizon_taper_deg)
 
-        az_from_sun = geo.az_deg - sm.sun_az_deg[None, :]
-        twilight = twilight_nl(sm.sun_alt_deg[None, :], zenith, az_from_sun)
+        twilight = np.zeros(zenith.shape)
+        lit = sm.sun_alt_deg > TWILIGHT_END_SUN_ALT_DEG  # only these times have twilight
+        if lit.any():
+            twilight[:, lit] = twilight_nl(sm.sun_alt_deg[None, lit], zenith[:, lit],
+                                           geo.az_deg[:, lit] - sm.sun_az_deg[None, lit])
 
         lon, lat = ecliptic_lon_lat_deg(target_unit_vectors(targets))
         helio_lon = lon[:, None] - sm.sun_ecliptic_lon_deg[None, :]
