@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "sky",
     "demo",
     "velocity",
+    "instruments",
 ]
 
 

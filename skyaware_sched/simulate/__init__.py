@@ -1,0 +1,8 @@
+"""The contamination simulator (Roy et al. 2020, AJ 159, 161, sections 2-3).
+
+Forward model (spectrum -> electrons per extracted pixel): :mod:`.spectra` (high-resolution
+G2 spectrum: synthetic line forest or user files), :mod:`.photometry` (absolute flux, fibre
+injection), :mod:`.detector` (resolving power, sampling, echelle orders, blaze) and
+:mod:`.forward` (:class:`~skyaware_sched.simulate.forward.ForwardModel`, the contract in
+docs/dev/interfaces.md). CCF, noise, corrections and engines are built on top of it.
+"""

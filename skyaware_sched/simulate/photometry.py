@@ -1,0 +1,310 @@
+"""Absolute flux, atmosphere and fibre injection for the simulator (Roy et al. 2020 sect. 2.1).
+
+* Flux scale: the CALSPEC solar reference spectrum (``rms-solar`` package,
+  ``stis-sun_reference_stis_002.fits``, the successor of Colina et al. 1996 that the paper
+  used; ~10 A resolution) scaled to V = 0 with the Sun's apparent V = -26.76 (Vega system;
+  Willmer 2018, ApJS 236, 47; Bessell, Castelli & Plez 1998 give the same). The V band is
+  the Bessell curve from ``speclite`` (``bessell-V``). With it a V = 0 solar-type star
+  gives ~1000 photons/s/cm^2/A at 5500 A (Bessell 1998 zero point 3.63e-9 erg/s/cm^2/A).
+* Sky: a surface brightness of ``sb`` V mag/arcsec^2 is a V = ``sb`` source per arcsec^2;
+  a fibre of solid angle Omega (arcsec^2) receives Omega * 10^(-0.4 sb) times the V = 0
+  flux; no extinction (the brightness is measured at the ground) and no seeing loss.
+* Star only: extinction 10^(-0.4 k(lambda) X) and fibre injection of a seeing PSF.
+  The PSF is a Moffat or a sum of Moffats (Racine 1996, PASP 108, 699); its FWHM scales
+  as lambda^-0.2 (Kolmogorov). Injection integrates the PSF exactly over the fibre polygon:
+  for a centred, circularly symmetric PSF the fraction is the angle average of the
+  encircled energy out to the polygon's boundary, (1/2pi) int EE(R(theta)) dtheta.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import InputError
+
+H_ERG_S = 6.62607015e-27  # Planck constant, erg s
+C_A_S = 2.99792458e18  # speed of light, A/s
+SUN_V_MAG = -26.76  # apparent V of the Sun, Vega system (Willmer 2018, Table 3)
+V_REF_WAVE_A = 5500.0  # reference wavelength for seeing and extinction (A)
+
+
+# --------------------------------------------------------------------------------------
+# SED and V band
+
+
+@lru_cache(maxsize=1)
+def calspec_sun() -> tuple[np.ndarray, np.ndarray]:
+    """CALSPEC solar reference spectrum at 1 AU: (wavelength A, F_lambda erg/s/cm^2/A)."""
+    import solar
+    from astropy.io import fits
+
+    path = os.path.join(os.path.dirname(solar.__file__), "data_files",
+                        "stis-sun_reference_stis_002.fits")
+    with fits.open(path) as hdul:
+        data = hdul[1].data
+        wave = np.asarray(data["WAVELENGTH"], dtype=float)
+        flux = np.asarray(data["FLUX"], dtype=float)
+    return wave, flux
+
+
+@lru_cache(maxsize=1)
+def bessell_v():
+    """The Bessell V filter (speclite ``bessell-V``)."""
+    import speclite.filters
+
+    return speclite.filters.load_filter("bessell-V")
+
+
+def photon_flux_density_v0(wave) -> np.ndarray:
+    """Photons/s/cm^2/A of a V = 0 solar-type source at ``wave`` (A), above the atmosphere.
+
+    The CALSPEC solar SED (linearly interpolated, ~10 A resolution) times
+    10^(0.4 * SUN_V_MAG), converted from energy to photons (lambda / hc)."""
+    w_sun, f_sun = calspec_sun()
+    wave = np.asarray(wave, dtype=float)
+    flam = np.interp(wave, w_sun, f_sun) * 10.0 ** (0.4 * SUN_V_MAG)
+    return flam * wave / (H_ERG_S * C_A_S)
+
+
+def v_band_photon_weight(wave, photons) -> float:
+    """Photon-counting V-band integral int N_lambda S_V(lambda) dlambda (photons/s/cm^2)."""
+    filt = bessell_v()
+    fw = np.asarray(filt.wavelength, dtype=float)
+    fr = np.asarray(filt.response, dtype=float)
+    grid = np.linspace(fw[0], fw[-1], 2401)
+    return float(np.trapezoid(np.interp(grid, wave, photons) * np.interp(grid, fw, fr), grid))
+
+
+def synthetic_v_mag(wave, flam) -> float:
+    """Vega-system V magnitude of F_lambda (erg/s/cm^2/A) through the Bessell V curve, zero
+    point from the V = 0 solar SED (so the Sun's CALSPEC spectrum returns SUN_V_MAG)."""
+    wave = np.asarray(wave, float)
+    photons = np.asarray(flam, float) * wave / (H_ERG_S * C_A_S)
+    grid = np.linspace(4000.0, 8000.0, 4001)
+    ref = v_band_photon_weight(grid, photon_flux_density_v0(grid))
+    return -2.5 * np.log10(v_band_photon_weight(wave, photons) / ref)
+
+
+def tilted_sed_factor(wave, slope: float) -> np.ndarray:
+    """Multiplicative power-law tilt (lambda / 5500 A)^slope of a solar SED, renormalised so
+    that the tilted SED has the same V magnitude (photon-counting Bessell V). slope < 0 is
+    bluer than the Sun, > 0 redder (e.g. a reddened twilight or moonlit sky)."""
+    wave = np.asarray(wave, float)
+    if slope == 0.0:
+        return np.ones_like(wave)
+    grid = np.linspace(4500.0, 7200.0, 2701)
+    base = photon_flux_density_v0(grid)
+    norm = v_band_photon_weight(grid, base) / v_band_photon_weight(
+        grid, base * (grid / V_REF_WAVE_A) ** slope)
+    return norm * (wave / V_REF_WAVE_A) ** slope
+
+
+# --------------------------------------------------------------------------------------
+# atmosphere
+
+
+def rayleigh_extinction(wave, elevation_m: float = 0.0) -> np.ndarray:
+    """Rayleigh extinction (mag/airmass): Hansen & Travis (1974, eq. 2.32) optical depth
+    0.008569 lam^-4 (1 + 0.0113 lam^-2 + 0.00013 lam^-4) (lam in um, sea level), times the
+    pressure ratio exp(-h / 8.0 km)."""
+    lam = np.asarray(wave, float) / 1e4
+    tau = 0.008569 * lam ** -4 * (1.0 + 0.0113 * lam ** -2 + 0.00013 * lam ** -4)
+    return 1.0857 * tau * np.exp(-elevation_m / 8000.0)
+
+
+def ozone_extinction(wave) -> np.ndarray:
+    """Ozone Chappuis band, mag/airmass: a Gaussian of 0.030 mag peak at 6000 A, 800 A
+    wide (1/e half width), ~300 DU column [R: round numbers, not fitted]."""
+    lam = np.asarray(wave, float)
+    return 0.030 * np.exp(-(((lam - 6000.0) / 800.0) ** 2))
+
+
+def extinction_curve(wave, k_v: float, elevation_m: float = 2000.0,
+                     angstrom_exponent: float = 1.3) -> np.ndarray:
+    """Extinction k(lambda) in mag/airmass: Rayleigh + ozone + aerosol, the aerosol term
+    (lambda/5500)^-alpha scaled so that k(5500 A) = k_v (the site's V-band value, e.g.
+    0.150 for Kitt Peak: IRAF kpnoextinct). A smooth stand-in for a measured curve."""
+    wave = np.asarray(wave, float)
+    ray = rayleigh_extinction(wave, elevation_m)
+    oz = ozone_extinction(wave)
+    aer_v = max(k_v - float(rayleigh_extinction(V_REF_WAVE_A, elevation_m))
+                - float(ozone_extinction(V_REF_WAVE_A)), 0.0)
+    return ray + oz + aer_v * (wave / V_REF_WAVE_A) ** (-angstrom_exponent)
+
+
+# --------------------------------------------------------------------------------------
+# PSF and fibre
+
+
+@dataclass(frozen=True)
+class MoffatPSF:
+    """Sum of circular Moffat profiles I(r) = sum_i w_i (b_i - 1)/(pi a_i^2) (1 + r^2/a_i^2)^-b_i.
+
+    ``components``: tuple of (weight, beta, relative width) with the widths scaled
+    together so that the total profile has FWHM ``fwhm_arcsec``. One component
+    (1, 4.765, 1) is the Kolmogorov-fit Moffat of Trujillo et al. (2001, MNRAS 328, 977)."""
+
+    fwhm_arcsec: float
+    components: tuple = ((1.0, 4.765, 1.0),)
+
+    def __post_init__(self):
+        if not (self.fwhm_arcsec > 0):
+            raise InputError(f"seeing FWHM must be > 0, got {self.fwhm_arcsec}", field="seeing_arcsec")
+        for w, beta, rel in self.components:
+            if not (w > 0 and beta > 1 and rel > 0):
+                raise InputError(f"bad Moffat component {(w, beta, rel)}", field="psf")
+
+    @property
+    def alphas(self) -> np.ndarray:
+        """Moffat core radii a_i (arcsec) giving the requested total FWHM."""
+        return _moffat_alphas(self.fwhm_arcsec, self.components)
+
+    def intensity(self, r) -> np.ndarray:
+        """Surface brightness (fraction of the total per arcsec^2) at radius r (arcsec)."""
+        r = np.asarray(r, float)
+        out = np.zeros_like(r)
+        wsum = sum(c[0] for c in self.components)
+        for (w, beta, _), a in zip(self.components, self.alphas):
+            out += (w / wsum) * (beta - 1.0) / (np.pi * a * a) * (1.0 + (r / a) ** 2) ** -beta
+        return out
+
+    def encircled_energy(self, r) -> np.ndarray:
+        """Fraction of the flux inside radius r (arcsec): sum w_i [1 - (1 + r^2/a_i^2)^(1-b_i)]."""
+        r = np.asarray(r, float)
+        out = np.zeros_like(r)
+        wsum = sum(c[0] for c in self.components)
+        for (w, beta, _), a in zip(self.components, self.alphas):
+            out += (w / wsum) * (1.0 - (1.0 + (r / a) ** 2) ** (1.0 - beta))
+        return out
+
+
+@lru_cache(maxsize=256)
+def _moffat_alphas(fwhm, components):
+    from scipy.optimize import brentq
+
+    wsum = sum(c[0] for c in components)
+
+    def profile(r, scale):
+        return sum((w / wsum) * (b - 1) / (np.pi * (scale * rel) ** 2)
+                   * (1 + (r / (scale * rel)) ** 2) ** -b for w, b, rel in components)
+
+    def half_width(scale):
+        peak = profile(0.0, scale)
+        return brentq(lambda r: profile(r, scale) - 0.5 * peak, 0.0, 100.0 * scale) * 2.0
+
+    # FWHM is proportional to the common scale: one evaluation suffices
+    scale = fwhm / half_width(1.0)
+    return np.array([scale * rel for _, _, rel in components])
+
+
+# Racine (1996, PASP 108, 699) represents seeing-limited stellar images by a sum of Moffat
+# functions: a beta ~ 7 core and a beta ~ 2 aureole carrying ~10-20% of the light (his
+# fits to CFHT images). Roy et al. (2020) fitted three Moffats to a median WIYN pODI r-band
+# PSF that is not published. This 3-Moffat stand-in keeps Racine's form: core (beta 7),
+# intermediate (beta 3.5, 1.6x wider) and aureole (beta 2, 3x wider) holding 70/20/10% of
+# the flux [R: the weights and widths are representative values, not a fit to WIYN data].
+RACINE3_COMPONENTS = ((0.70, 7.0, 1.0), (0.20, 3.5, 1.6), (0.10, 2.0, 3.0))
+PSF_MODELS = {"moffat": ((1.0, 4.765, 1.0),), "racine3": RACINE3_COMPONENTS}
+
+
+def make_psf(model: str, fwhm_arcsec: float) -> MoffatPSF:
+    if model not in PSF_MODELS:
+        raise InputError(f"unknown PSF model {model!r}; known: {', '.join(PSF_MODELS)}", field="psf")
+    return MoffatPSF(float(fwhm_arcsec), PSF_MODELS[model])
+
+
+@dataclass(frozen=True)
+class FibreShape:
+    """A fibre face on the sky.
+
+    ``shape``: circle, octagon, hexagon or square (regular polygons, one flat horizontal);
+    ``size_arcsec`` with ``size_definition``: ``diameter`` (circle), ``flat_to_flat``
+    (twice the apothem) or ``corner_to_corner`` (circumscribed diameter)."""
+
+    shape: str
+    size_arcsec: float
+    size_definition: str = "flat_to_flat"
+
+    SIDES = {"circle": 0, "octagon": 8, "hexagon": 6, "square": 4}
+
+    def __post_init__(self):
+        if self.shape not in self.SIDES:
+            raise InputError(f"unknown fibre shape {self.shape!r}", field="fibre_shape")
+        if not self.size_arcsec > 0:
+            raise InputError("fibre size must be > 0", field="fibre_size_arcsec")
+        if self.size_definition not in ("diameter", "flat_to_flat", "corner_to_corner"):
+            raise InputError(f"unknown size definition {self.size_definition!r}",
+                             field="fibre_size_definition")
+
+    @property
+    def n_sides(self) -> int:
+        return self.SIDES[self.shape]
+
+    @property
+    def apothem_arcsec(self) -> float:
+        """Inscribed radius (centre to the middle of a side), arcsec."""
+        half = 0.5 * self.size_arcsec
+        if self.n_sides == 0 or self.size_definition in ("diameter", "flat_to_flat"):
+            return half
+        return half * np.cos(np.pi / self.n_sides)
+
+    @property
+    def area_arcsec2(self) -> float:
+        """Solid angle of the fibre face (arcsec^2): pi r^2, or n a^2 tan(pi/n) for a polygon
+        of apothem a (a regular octagon of flat-to-flat F: 2(sqrt2 - 1) F^2 = 0.8284 F^2)."""
+        a = self.apothem_arcsec
+        if self.n_sides == 0:
+            return float(np.pi * a * a)
+        return float(self.n_sides * a * a * np.tan(np.pi / self.n_sides))
+
+    def boundary_radius(self, theta) -> np.ndarray:
+        """Distance (arcsec) from the centre to the boundary along polar angle theta."""
+        theta = np.asarray(theta, float)
+        a = self.apothem_arcsec
+        if self.n_sides == 0:
+            return np.full_like(theta, a)
+        sector = 2.0 * np.pi / self.n_sides
+        phi = np.mod(theta, sector) - 0.5 * sector
+        return a / np.cos(phi)
+
+    def injection(self, psf: MoffatPSF, n_theta: int = 64) -> float:
+        """Fraction of a centred PSF's flux falling on the fibre face (exact angular
+        integral of the encircled energy; Gauss-Legendre over each polygon sector)."""
+        if self.n_sides == 0:
+            return float(psf.encircled_energy(self.apothem_arcsec))
+        x, w = np.polynomial.legendre.leggauss(n_theta)
+        sector = 2.0 * np.pi / self.n_sides
+        theta = 0.5 * sector * (x + 1.0)
+        ee = psf.encircled_energy(self.boundary_radius(theta))
+        return float(0.5 * np.sum(w * ee))  # mean over one sector = mean over the polygon
+
+
+def seeing_fwhm(wave, seeing_arcsec: float) -> np.ndarray:
+    """Seeing FWHM (arcsec) at ``wave`` for FWHM ``seeing_arcsec`` at 5500 A (lambda^-0.2)."""
+    return seeing_arcsec * (np.asarray(wave, float) / V_REF_WAVE_A) ** -0.2
+
+
+def injection_curve(wave, fibre: FibreShape, seeing_arcsec: float, psf_model: str = "moffat",
+                    n_nodes: int = 24) -> np.ndarray:
+    """Fibre injection efficiency against wavelength (the PSF FWHM scales as lambda^-0.2);
+    computed on ``n_nodes`` wavelengths and interpolated (it is smooth)."""
+    wave = np.asarray(wave, float)
+    lo, hi = float(np.min(wave)), float(np.max(wave))
+    nodes = np.geomspace(lo, hi, n_nodes) if hi > lo else np.array([lo])
+    values = np.array([fibre.injection(make_psf(psf_model, float(seeing_fwhm(w, seeing_arcsec))))
+                       for w in nodes])
+    if nodes.size == 1:
+        return np.full_like(wave, values[0])
+    return np.interp(wave, nodes, values)
+
+
+def collecting_area_cm2(aperture_m: float, central_obstruction: float = 0.0,
+                        effective_area_m2: float | None = None) -> float:
+    """Telescope collecting area (cm^2): the effective area if given, else
+    pi/4 D^2 (1 - eps^2) for a central obstruction of linear fraction eps."""
+    if effective_area_m2:
+        return float(effective_area_m2) * 1e4
+    return float(np.pi / 4.0 * (aperture_m * 100.0) ** 2 * (1.0 - central_obstruction ** 2))

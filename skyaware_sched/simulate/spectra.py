@@ -1,0 +1,622 @@
+"""High-resolution G2 spectra for the simulator: a synthetic line forest, and user files.
+
+Every spectrum here is *continuum normalised* and evaluated on a grid uniform in
+ln(wavelength) (constant velocity step), in AIR wavelengths (Angstrom). The absolute flux
+(the solar SED) is applied later, in :mod:`.photometry`, as in Roy et al. 2020 sect. 2.1
+(a PHOENIX spectrum "scaled using the absolute flux distribution of solar analogs").
+
+The offline default, :class:`G2LineForest`, synthesises the spectrum from the G2 line list
+that iCCF ships (``iCCF/data/ESPRESSO_old_G2.fits``: 5484 lines 3800-7855 A, air wavelength
+and a contrast that follows the line depth; FACTS 6). Each line is a Voigt profile in
+optical depth (thermal + microturbulent Doppler core, small damping wings); the optical
+depths of all lines add, and the emergent normalised flux saturates,
+
+    F(v) = 1 - D_max * (1 - exp(-sum_i tau_i(v)))                                   (1)
+
+(a Minnaert-type saturation law: a line's central depth never exceeds D_max, strong lines
+grow flat-bottomed and wide, blends behave multiplicatively in transmission). The flux is
+then convolved with a radial-tangential macroturbulence kernel and a rotation kernel
+(Gray 2005, The Observation and Analysis of Stellar Photospheres, ch. 17-18). The central
+optical depth of each line is chosen so that its isolated central depth, seen at the line
+list's reference resolving power, equals the listed contrast (see :meth:`G2LineForest._tau0`).
+A few very strong lines that CCF masks leave out (H I Balmer, Ca II H & K, Na I D, Mg I b)
+are added with Lorentzian wings so that photon counts near them are realistic.
+
+User files: :func:`load_phoenix` (PHOENIX-ACES HiRes flux + WAVE file, vacuum A, erg/s/cm^2/cm;
+converted to air, pseudo-continuum normalised), :func:`load_spectrum` (generic FITS table or
+image, or ASCII two columns). Bad files raise :class:`~skyaware_sched.errors.InputError`.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+C_KMS = 299792.458  # speed of light, km/s
+K_B = 1.380649e-23  # J/K
+AMU = 1.66053906660e-27  # kg
+
+# --------------------------------------------------------------------------------------
+# wavelength utilities
+
+
+def vacuum_to_air(wave_vac):
+    """Vacuum -> air wavelength (Angstrom), IAU standard of Morton (2000, ApJS 130, 403),
+    the formula VALD uses: n = 1 + 8.34254e-5 + 2.406147e-2/(130 - s^2) + 1.5998e-4/(38.9 - s^2),
+    s = 1e4 / lambda_vac[A]. Valid above 2000 A."""
+    wave_vac = np.asarray(wave_vac, dtype=float)
+    s2 = (1e4 / wave_vac) ** 2
+    n = 1.0 + 8.34254e-5 + 2.406147e-2 / (130.0 - s2) + 1.5998e-4 / (38.9 - s2)
+    return wave_vac / n
+
+
+def air_to_vacuum(wave_air):
+    """Air -> vacuum wavelength (Angstrom), the inverse of :func:`vacuum_to_air`
+    (N. Piskunov's inversion as used by VALD; consistent with it to < 1e-8 relative)."""
+    wave_air = np.asarray(wave_air, dtype=float)
+    s2 = (1e4 / wave_air) ** 2
+    n = (1.0 + 8.336624212083e-5 + 2.408926869968e-2 / (130.1065924522 - s2)
+         + 1.599740894897e-4 / (38.92568793293 - s2))
+    return wave_air * n
+
+
+def log_wave_grid(wave_min: float, wave_max: float, step_kms: float) -> np.ndarray:
+    """Air wavelengths (A) uniform in ln(lambda) with a constant velocity step (km/s)."""
+    n = int(np.ceil(np.log(wave_max / wave_min) * C_KMS / step_kms)) + 1
+    return wave_min * np.exp(np.arange(n) * step_kms / C_KMS)
+
+
+def _check_log_grid(wave: np.ndarray) -> float:
+    """Return the velocity step (km/s) of a ln-uniform grid; raise if it is not one."""
+    wave = np.asarray(wave, dtype=float)
+    if wave.ndim != 1 or wave.size < 3:
+        raise ValueError("wavelength grid must be 1-D with at least 3 points")
+    dlog = np.diff(np.log(wave))
+    step = float(np.mean(dlog))
+    if step <= 0 or np.max(np.abs(dlog - step)) > 1e-6 * step + 1e-13:
+        raise ValueError("wavelength grid must be uniform in ln(lambda)")
+    return step * C_KMS
+
+
+# --------------------------------------------------------------------------------------
+# broadening kernels (velocity space)
+
+
+def rotation_kernel(v: np.ndarray, vsini_kms: float, limb_darkening: float = 0.6) -> np.ndarray:
+    """Rotational broadening kernel G(v) of Gray (2005, eq. 18.14), linear limb darkening
+    epsilon, normalised to unit sum on the grid ``v`` (km/s)."""
+    if vsini_kms <= 0:
+        k = np.zeros_like(v)
+        k[np.argmin(np.abs(v))] = 1.0
+        return k
+    x = v / vsini_kms
+    inside = np.abs(x) < 1.0
+    e = limb_darkening
+    k = np.zeros_like(v)
+    y = 1.0 - x[inside] ** 2
+    k[inside] = (2.0 * (1.0 - e) * np.sqrt(y) + 0.5 * np.pi * e * y) / (np.pi * vsini_kms * (1.0 - e / 3.0))
+    return k / k.sum()
+
+
+def radial_tangential_kernel(v: np.ndarray, zeta_kms: float, limb_darkening: float = 0.6,
+                             n_mu: int = 64) -> np.ndarray:
+    """Disk-integrated radial-tangential macroturbulence kernel (Gray 2005, sect. 17.4):
+    half the surface moves radially with Gaussian dispersion zeta, half tangentially; at
+    disk position mu = cos(theta) the projected widths are zeta*mu and zeta*sin(theta).
+    Integrated over the disk with linear limb darkening; unit sum on the grid ``v``."""
+    if zeta_kms <= 0:
+        k = np.zeros_like(v)
+        k[np.argmin(np.abs(v))] = 1.0
+        return k
+    mu, wmu = np.polynomial.legendre.leggauss(n_mu)
+    mu = 0.5 * (mu + 1.0)
+    wmu = 0.5 * wmu
+    weight = wmu * mu * (1.0 - limb_darkening * (1.0 - mu))  # flux weight I(mu) mu dmu
+    k = np.zeros_like(v)
+    for m, w in zip(mu, weight):
+        for width in (zeta_kms * m, zeta_kms * np.sqrt(1.0 - m * m)):
+            width = max(width, 1e-3)
+            k += 0.5 * w * np.exp(-(v / width) ** 2) / (np.sqrt(np.pi) * width)
+    return k / k.sum()
+
+
+def _voigt_shape(dv: np.ndarray, sigma: float, gamma: float) -> np.ndarray:
+    """Voigt profile normalised to 1 at its centre (velocity units)."""
+    from scipy.special import voigt_profile
+
+    return voigt_profile(dv, sigma, gamma) / voigt_profile(0.0, sigma, gamma)
+
+
+# --------------------------------------------------------------------------------------
+# spectra
+
+
+class Spectrum:
+    """Base class: a continuum-normalised high-resolution spectrum in air wavelengths."""
+
+    source: str = ""
+    wave_min: float = 0.0
+    wave_max: float = np.inf
+
+    def normalised(self, wave: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
+        """Normalised flux on ``wave`` (air A, uniform in ln lambda)."""
+        raise NotImplementedError
+
+    def check_coverage(self, wave_min: float, wave_max: float, *, file=None):
+        """Raise :class:`InputError` if [wave_min, wave_max] (A) is not covered."""
+        if wave_min < self.wave_min or wave_max > self.wave_max:
+            raise InputError(
+                f"spectrum covers {self.wave_min:.1f}-{self.wave_max:.1f} A (air) but "
+                f"{wave_min:.1f}-{wave_max:.1f} A is needed (instrument range plus velocity "
+                "margins)", file=file or getattr(self, "path", None) or self.source, field="wavelength")
+
+    def describe(self) -> dict:
+        return {"source": self.source, "wave_min_A": self.wave_min, "wave_max_A": self.wave_max}
+
+
+# Strong solar lines that CCF masks exclude: (air wavelength A, central depth, Lorentzian
+# HWHM of the wings in A). Depths and wing widths are round values read off solar flux
+# atlases (Kurucz et al. 1984; Reiners et al. 2016) [R: recalled, not measured here]; they
+# only shape the local pseudo-continuum and photon counts near these lines.
+STRONG_LINES = (
+    (3933.66, 0.95, 3.0),   # Ca II K
+    (3968.47, 0.93, 3.0),   # Ca II H
+    (3970.07, 0.60, 1.5),   # H epsilon (inside Ca II H wing)
+    (4101.74, 0.75, 1.8),   # H delta
+    (4340.47, 0.78, 2.0),   # H gamma
+    (4861.33, 0.82, 2.2),   # H beta
+    (5167.32, 0.85, 0.25),  # Mg I b4
+    (5172.68, 0.87, 0.30),  # Mg I b2
+    (5183.60, 0.88, 0.35),  # Mg I b1
+    (5889.95, 0.95, 0.25),  # Na I D2
+    (5895.92, 0.94, 0.20),  # Na I D1
+    (6562.80, 0.83, 2.5),   # H alpha
+)
+
+
+def iccf_mask_path(name: str = "ESPRESSO_old_G2.fits") -> Path:
+    """Path of a CCF mask / line list shipped by the iCCF package (FACTS 6)."""
+    import iCCF
+
+    path = Path(os.path.dirname(iCCF.__file__)) / "data" / name
+    if not path.exists():
+        raise InputError(f"iCCF does not ship {name}", file=path)
+    return path
+
+
+def read_line_list(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a line list / CCF mask FITS table with columns ``lambda`` (air A) and
+    ``contrast`` (or ``depth``); return (wavelength, depth) sorted by wavelength."""
+    from astropy.io import fits
+
+    try:
+        with fits.open(path) as hdul:
+            table = hdul[1].data
+            names = [n.lower() for n in table.columns.names]
+            wave = np.asarray(table[table.columns.names[names.index("lambda")]], dtype=float)
+            key = "depth" if "depth" in names else "contrast"
+            depth = np.asarray(table[table.columns.names[names.index(key)]], dtype=float)
+    except (OSError, ValueError, IndexError, KeyError) as exc:
+        raise InputError(f"cannot read line list ({exc})", file=path) from None
+    order = np.argsort(wave)
+    return wave[order], depth[order]
+
+
+@dataclass
+class G2LineForest(Spectrum):
+    """Synthetic solar-type (G2 V) spectrum from a line list (see module docstring).
+
+    Parameters (solar values; Gray 2005 and references in docs/simulation_forward.md)
+    ----------
+    line_list : path of a FITS line list (default: iCCF ``ESPRESSO_old_G2.fits``)
+    teff_k : temperature for the thermal Doppler width (K); 5772 K (IAU 2015 nominal Sun)
+    atomic_mass : mass of the absorber (u); 55.85 (Fe I dominates the G2 line list)
+    microturbulence_kms : 1.0 km/s (solar, e.g. Blackwell et al. 1995)
+    macroturbulence_kms : radial-tangential zeta, 3.6 km/s (Gray's solar value ~3.5-4 km/s)
+    vsini_kms : 1.8 km/s (disk-integrated solar equatorial rotation ~1.9-2.0 km/s, sin i ~ 1)
+    limb_darkening : linear coefficient 0.6 (V band, solar)
+    damping : Lorentzian HWHM of the optical-depth profile in units of the Doppler width b
+    max_depth : D_max of eq. (1), the saturation depth (0.95)
+    depth_reference_resolution : resolving power at which the listed depths are taken to
+        have been measured (HARPS, 115000; the old HARPS/ESPRESSO G2 mask weights follow
+        line depths in HARPS-resolution solar-type spectra)
+    strong_lines : add :data:`STRONG_LINES` (True)
+    """
+
+    line_list: str | Path | None = None
+    teff_k: float = 5772.0
+    atomic_mass: float = 55.85
+    microturbulence_kms: float = 1.0
+    macroturbulence_kms: float = 3.6
+    vsini_kms: float = 1.8
+    limb_darkening: float = 0.6
+    damping: float = 0.03
+    max_depth: float = 0.95
+    depth_reference_resolution: float = 115000.0
+    strong_lines: bool = True
+    depth_scale: float = 1.0
+    source: str = field(default="", init=False)
+
+    def __post_init__(self):
+        path = Path(self.line_list) if self.line_list is not None else iccf_mask_path()
+        self.path = path
+        self.line_wave, self.line_depth = read_line_list(path)
+        self.wave_min = 3000.0  # the continuum is defined everywhere; lines exist 3800-7855 A
+        self.wave_max = 11000.0
+        self.source = (f"synthetic G2 line forest from {path.name} ({self.line_wave.size} lines "
+                       f"{self.line_wave.min():.0f}-{self.line_wave.max():.0f} A), Voigt optical-depth "
+                       f"profiles, T={self.teff_k:.0f} K, xi={self.microturbulence_kms} km/s, "
+                       f"zeta_RT={self.macroturbulence_kms} km/s, vsini={self.vsini_kms} km/s")
+
+    # Doppler parameter b (km/s) of the optical-depth profile exp(-(v/b)^2)
+    @property
+    def doppler_b_kms(self) -> float:
+        v_th2 = 2.0 * K_B * self.teff_k / (self.atomic_mass * AMU) / 1e6
+        return float(np.sqrt(v_th2 + self.microturbulence_kms ** 2))
+
+    def broadening_kernel(self, step_kms: float) -> np.ndarray:
+        """Macroturbulence (x) rotation kernel sampled at ``step_kms``, unit sum."""
+        half = 4.0 * self.macroturbulence_kms + self.vsini_kms + 2.0
+        n = int(np.ceil(half / step_kms))
+        v = np.arange(-n, n + 1) * step_kms
+        k = np.convolve(radial_tangential_kernel(v, self.macroturbulence_kms, self.limb_darkening),
+                        rotation_kernel(v, self.vsini_kms, self.limb_darkening), mode="same")
+        return k / k.sum()
+
+    def _tau0(self, depth: np.ndarray) -> np.ndarray:
+        """Central optical depth giving, for an isolated line, the central depth ``depth``
+        after stellar broadening and a Gaussian LSF at ``depth_reference_resolution``.
+
+        Computed from a lookup table of isolated-line depths against tau0 (monotonic)."""
+        table_tau, table_depth = _depth_table(self.doppler_b_kms, self.damping, self.max_depth,
+                                              self.macroturbulence_kms, self.vsini_kms,
+                                              self.limb_darkening, self.depth_reference_resolution)
+        d = np.clip(np.asarray(depth, float) * self.depth_scale, 0.0, table_depth[-1])
+        return np.interp(d, table_depth, table_tau)
+
+    def optical_depth(self, wave: np.ndarray) -> np.ndarray:
+        """Summed line optical depth on the ln-uniform grid ``wave`` (air A)."""
+        step = _check_log_grid(wave)
+        b = self.doppler_b_kms
+        sigma = b / np.sqrt(2.0)
+        gamma = self.damping * b
+        tau = np.zeros(wave.size)
+        u = np.log(wave / wave[0]) * C_KMS  # velocity coordinate of the grid, km/s
+        sel = (self.line_wave > wave[0]) & (self.line_wave < wave[-1])
+        lw, ld = self.line_wave[sel], self.line_depth[sel]
+        if lw.size:
+            tau0 = self._tau0(ld)
+            u_line = np.log(lw / wave[0]) * C_KMS
+            half = int(np.ceil((8.0 * b + 100.0 * gamma) / step)) + 1
+            offsets = np.arange(-half, half + 1)
+            centre = np.rint(u_line / step).astype(int)
+            idx = centre[:, None] + offsets[None, :]
+            ok = (idx >= 0) & (idx < wave.size)
+            idx_c = np.clip(idx, 0, wave.size - 1)
+            dv = u[idx_c] - u_line[:, None]
+            # the profile is rolled off smoothly to zero at +/-half_kms (a function of the
+            # distance to the line centre, not of the grid): no truncation step, so the
+            # spectrum stays band-limited and exactly shift-covariant
+            half_kms = (half - 1) * step
+            prof = tau0[:, None] * _voigt_shape(dv, sigma, gamma) * _roll_off(dv, half_kms)
+            tau += np.bincount(idx_c[ok], weights=prof[ok], minlength=wave.size)
+        return tau
+
+    def normalised(self, wave: np.ndarray) -> np.ndarray:
+        wave = np.asarray(wave, dtype=float)
+        step = _check_log_grid(wave)
+        self.check_coverage(wave[0], wave[-1])
+        kernel = self.broadening_kernel(step)
+        pad = kernel.size
+        # extend the grid so that the convolution is exact at the ends
+        ext = wave[0] * np.exp(np.arange(-pad, wave.size + pad) * step / C_KMS)
+        flux = 1.0 - self.max_depth * (1.0 - np.exp(-self.optical_depth(ext)))
+        from scipy.signal import oaconvolve
+
+        flux = oaconvolve(flux, kernel, mode="same")[pad:-pad]
+        if self.strong_lines:
+            flux *= strong_line_transmission(wave)
+        return flux
+
+
+def _roll_off(x, half):
+    """1 for |x| < 0.5 half, 0 for |x| >= half, an infinitely smooth step in between
+    (S(t) = e^(-1/t) / (e^(-1/t) + e^(-1/(1-t))), so the spectrum stays band-limited)."""
+    t = np.clip((np.abs(x) - 0.5 * half) / (0.5 * half), 0.0, 1.0)
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        a = np.where(t > 0, np.exp(-1.0 / np.where(t > 0, t, 1.0)), 0.0)
+        b = np.where(t < 1, np.exp(-1.0 / np.where(t < 1, 1.0 - t, 1.0)), 0.0)
+    return b / (a + b)
+
+
+def strong_line_transmission(wave: np.ndarray) -> np.ndarray:
+    """Multiplicative transmission of :data:`STRONG_LINES` (Lorentzian absorption of the
+    given HWHM in A, smoothly rolled off to zero at 300 HWHM)."""
+    out = np.ones_like(wave, dtype=float)
+    for w0, depth, hwhm in STRONG_LINES:
+        half = 300.0 * hwhm
+        sel = np.abs(wave - w0) < half
+        if np.any(sel):
+            dx = wave[sel] - w0
+            x = dx / hwhm
+            out[sel] *= 1.0 - depth / (1.0 + x * x) * _roll_off(dx, half)
+    return out
+
+
+@lru_cache(maxsize=16)
+def _depth_table(b, damping, max_depth, zeta, vsini, eps, resolution):
+    """(tau0, observed central depth) table for an isolated line (see G2LineForest._tau0)."""
+    step = 0.05
+    v = np.arange(-60.0, 60.0 + step / 2, step)
+    sigma_lsf = C_KMS / resolution / (2.0 * np.sqrt(2.0 * np.log(2.0)))
+    lsf = np.exp(-0.5 * (v / sigma_lsf) ** 2)
+    lsf /= lsf.sum()
+    kern = np.convolve(np.convolve(radial_tangential_kernel(v, zeta, eps),
+                                   rotation_kernel(v, vsini, eps), mode="same"), lsf, mode="same")
+    kern /= kern.sum()
+    shape = _voigt_shape(v, b / np.sqrt(2.0), damping * b)
+    taus = np.concatenate([np.geomspace(1e-4, 1.0, 60), np.geomspace(1.0, 3e3, 120)[1:]])
+    # central depth of the broadened line = sum over v of kernel(-v) * (1 - F(v))
+    absorption = max_depth * (1.0 - np.exp(-taus[:, None] * shape[None, :]))
+    depths = absorption @ kern[::-1]
+    depths = np.maximum.accumulate(depths)
+    return np.concatenate([[0.0], taus]), np.concatenate([[0.0], depths])
+
+
+@dataclass
+class TabulatedSpectrum(Spectrum):
+    """A spectrum given as samples (air A), normalised by its pseudo-continuum unless
+    ``is_normalised``; evaluated by linear interpolation of the normalised flux."""
+
+    wave: np.ndarray = None
+    flux: np.ndarray = None
+    source: str = ""
+    path: str | None = None
+    is_normalised: bool = False
+
+    def __post_init__(self):
+        wave = np.asarray(self.wave, dtype=float)
+        flux = np.asarray(self.flux, dtype=float)
+        if wave.ndim != 1 or wave.shape != flux.shape or wave.size < 10:
+            raise InputError("spectrum needs matching 1-D wavelength and flux arrays of >= 10 "
+                             "samples", file=self.path)
+        good = np.isfinite(wave) & np.isfinite(flux)
+        wave, flux = wave[good], flux[good]
+        order = np.argsort(wave)
+        wave, flux = wave[order], flux[order]
+        if wave.size < 10 or np.any(np.diff(wave) <= 0):
+            raise InputError("wavelengths must be finite and strictly increasing", file=self.path,
+                             field="wavelength")
+        if not (np.all(wave > 100.0) and np.all(wave < 1e6)):
+            raise InputError("wavelengths must be in Angstrom (100-1e6)", file=self.path,
+                             field="wavelength")
+        if np.any(flux < 0) and not self.is_normalised:
+            raise InputError("negative flux values", file=self.path, field="flux")
+        self.wave, self.flux = wave, flux
+        self.norm_flux = flux if self.is_normalised else flux / pseudo_continuum(wave, flux)
+        self.wave_min, self.wave_max = float(wave[0]), float(wave[-1])
+        # the sampling must resolve the lines: warn-level check, R >= 100k required
+        med_step = np.median(np.diff(wave) / wave[1:])
+        self.resolving_sampling = float(1.0 / med_step)
+        if self.resolving_sampling < 100000.0:
+            raise InputError(f"spectrum sampling R = lambda/dlambda = {self.resolving_sampling:.0f} "
+                             "is too coarse; >= 100000 needed (>= 500000 recommended)",
+                             file=self.path, field="wavelength")
+
+    def normalised(self, wave: np.ndarray) -> np.ndarray:
+        wave = np.asarray(wave, dtype=float)
+        self.check_coverage(wave[0], wave[-1])
+        return np.interp(wave, self.wave, self.norm_flux)
+
+
+def pseudo_continuum(wave: np.ndarray, flux: np.ndarray, window_kms: float = 1500.0) -> np.ndarray:
+    """Upper-envelope pseudo-continuum: the maximum flux in windows of ``window_kms``
+    (~2.5 A at 5000 A), then a smoothing spline through the window maxima."""
+    from scipy.interpolate import make_smoothing_spline
+
+    u = np.log(wave / wave[0]) * C_KMS
+    nbin = max(int(u[-1] // window_kms), 1)
+    edges = np.linspace(0.0, u[-1], nbin + 1)
+    idx = np.clip(np.searchsorted(edges, u, side="right") - 1, 0, nbin - 1)
+    xs, ys = [], []
+    for i in range(nbin):
+        sel = np.nonzero(idx == i)[0]
+        if sel.size:
+            j = sel[np.argmax(flux[sel])]
+            xs.append(u[j])
+            ys.append(flux[j])
+    xs, ys = np.array(xs), np.array(ys)
+    if xs.size < 5:
+        return np.full_like(flux, np.max(flux))
+    spline = make_smoothing_spline(xs, ys, lam=(3 * window_kms) ** 3)
+    cont = spline(u)
+    return np.maximum(cont, 0.5 * np.max(ys) * 1e-3)
+
+
+# --------------------------------------------------------------------------------------
+# loaders
+
+
+def load_phoenix(flux_path: str | Path, wave_path: str | Path | None = None) -> TabulatedSpectrum:
+    """Load a PHOENIX-ACES HiRes spectrum (Husser et al. 2013).
+
+    ``flux_path``: e.g. ``lte05800-4.50-0.0.PHOENIX-ACES-AGSS-COND-2011-HiRes.fits`` (primary
+    image, erg/s/cm^2/cm); ``wave_path``: ``WAVE_PHOENIX-ACES-AGSS-COND-2011.fits`` (primary
+    image, vacuum Angstrom); looked for beside the flux file if not given. Vacuum wavelengths
+    are converted to air (:func:`vacuum_to_air`) and the flux normalised by its upper
+    envelope (:func:`pseudo_continuum`)."""
+    from astropy.io import fits
+
+    flux_path = Path(flux_path)
+    if wave_path is None:
+        wave_path = flux_path.with_name("WAVE_PHOENIX-ACES-AGSS-COND-2011.fits")
+    wave_path = Path(wave_path)
+    flux = _read_fits_image(flux_path)
+    wave_vac = _read_fits_image(wave_path)
+    if flux.shape != wave_vac.shape:
+        raise InputError(f"flux ({flux.size}) and wavelength ({wave_vac.size}) files differ in "
+                         f"length (wavelength file {wave_path})", file=flux_path)
+    # keep the optical region (PHOENIX HiRes covers 500 A - 5.5 um); 3000-11000 A is enough
+    sel = (wave_vac > 3000.0) & (wave_vac < 11000.0)
+    if not np.any(sel):
+        raise InputError("no samples between 3000 and 11000 A", file=wave_path, field="wavelength")
+    return TabulatedSpectrum(wave=vacuum_to_air(wave_vac[sel]), flux=flux[sel],
+                             source=f"PHOENIX {flux_path.name} (vacuum->air, Morton 2000)",
+                             path=str(flux_path))
+
+
+def _read_fits_image(path: Path) -> np.ndarray:
+    from astropy.io import fits
+
+    try:
+        with fits.open(path, memmap=False) as hdul:
+            for hdu in hdul:
+                if hdu.data is not None and getattr(hdu, "is_image", False):
+                    return np.asarray(hdu.data, dtype=float).ravel()
+    except FileNotFoundError:
+        raise InputError("file not found", file=path) from None
+    except (OSError, ValueError, TypeError) as exc:
+        raise InputError(f"not a readable FITS file ({exc})", file=path) from None
+    raise InputError("no image data in the FITS file", file=path)
+
+
+def load_spectrum(path: str | Path, *, wave_column: str | None = None,
+                  flux_column: str | None = None, vacuum: bool = False,
+                  normalised: bool = False) -> TabulatedSpectrum:
+    """Load a generic high-resolution spectrum.
+
+    FITS: a binary table (columns ``wave_column``/``flux_column``, default the first
+    columns named like wave/wavelength/lambda and flux), or a 1-D image with a linear WCS
+    (CRVAL1, CDELT1/CD1_1, CRPIX1). ASCII: two whitespace- or comma-separated columns
+    (wavelength in A, flux), ``#`` comments. ``vacuum=True`` converts vacuum to air.
+    ``normalised=True`` says the flux is already continuum normalised."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError("file not found", file=path)
+    name = path.name.lower()
+    if name.endswith((".fits", ".fit", ".fits.gz", ".fts")):
+        wave, flux = _read_fits_spectrum(path, wave_column, flux_column)
+    else:
+        wave, flux = _read_ascii_spectrum(path)
+    if vacuum:
+        wave = vacuum_to_air(wave)
+    return TabulatedSpectrum(wave=wave, flux=flux, path=str(path), is_normalised=normalised,
+                             source=f"user spectrum {path.name}" + (" (vacuum->air)" if vacuum else ""))
+
+
+def _read_fits_spectrum(path: Path, wave_column, flux_column):
+    from astropy.io import fits
+
+    try:
+        with fits.open(path, memmap=False) as hdul:
+            for hdu in hdul:
+                if isinstance(hdu, fits.BinTableHDU) and hdu.data is not None:
+                    names = hdu.columns.names
+                    lower = [n.lower() for n in names]
+
+                    def pick(given, candidates):
+                        if given is not None:
+                            if given not in names:
+                                raise InputError(f"no column {given!r} (columns: {', '.join(names)})",
+                                                 file=path, field=given)
+                            return given
+                        for c in candidates:
+                            if c in lower:
+                                return names[lower.index(c)]
+                        raise InputError(f"cannot find a {candidates[0]} column (columns: "
+                                         f"{', '.join(names)})", file=path, field=candidates[0])
+
+                    wc = pick(wave_column, ("wave", "wavelength", "lambda", "wavelength_air", "wl"))
+                    fc = pick(flux_column, ("flux", "flux_norm", "intensity", "f"))
+                    return (np.asarray(hdu.data[wc], float).ravel(),
+                            np.asarray(hdu.data[fc], float).ravel())
+            for hdu in hdul:
+                if hdu.data is not None and getattr(hdu, "is_image", False) and hdu.data.ndim == 1:
+                    h = hdu.header
+                    if "CRVAL1" not in h:
+                        raise InputError("1-D image without CRVAL1/CDELT1 wavelength keywords",
+                                         file=path, field="CRVAL1")
+                    step = h.get("CDELT1", h.get("CD1_1"))
+                    if step is None:
+                        raise InputError("1-D image without CDELT1/CD1_1", file=path, field="CDELT1")
+                    pix = np.arange(hdu.data.size) + 1.0
+                    wave = h["CRVAL1"] + (pix - h.get("CRPIX1", 1.0)) * step
+                    if str(h.get("CTYPE1", "")).upper().startswith("LOG") or h.get("DC-FLAG", 0) == 1:
+                        wave = 10.0 ** wave
+                    return wave, np.asarray(hdu.data, float)
+    except InputError:
+        raise
+    except (OSError, ValueError, TypeError, KeyError) as exc:
+        raise InputError(f"not a readable FITS spectrum ({exc})", file=path) from None
+    raise InputError("no table or 1-D image spectrum found", file=path)
+
+
+def _read_ascii_spectrum(path: Path):
+    try:
+        text = path.read_text(encoding="utf-8", errors="strict")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a readable text file ({exc})", file=path) from None
+    waves, fluxes = [], []
+    for row, line in enumerate(text.splitlines(), start=1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.replace(",", " ").split()
+        try:
+            w, f = float(parts[0]), float(parts[1])
+        except (ValueError, IndexError):
+            if not waves:  # a header line
+                continue
+            raise InputError("expected two numeric columns (wavelength A, flux)", file=path,
+                             row=row) from None
+        waves.append(w)
+        fluxes.append(f)
+    if len(waves) < 10:
+        raise InputError("fewer than 10 numeric rows (expected two columns: wavelength A, flux)",
+                         file=path)
+    return np.array(waves), np.array(fluxes)
+
+
+@dataclass
+class DopplerShiftedSpectrum(Spectrum):
+    """``base`` Doppler shifted by ``v_kms``: F(lambda) = F_base(lambda / (1 + v/c)).
+
+    Evaluated directly (the base spectrum is computed on the de-shifted grid, which is
+    ln-uniform too), with no interpolation: an independent path to a shifted spectrum."""
+
+    base: Spectrum = None
+    v_kms: float = 0.0
+
+    def __post_init__(self):
+        z = 1.0 + self.v_kms / C_KMS
+        self.wave_min = self.base.wave_min * z
+        self.wave_max = self.base.wave_max * z
+        self.source = f"{self.base.source}, Doppler shifted by {self.v_kms} km/s"
+
+    def normalised(self, wave):
+        return self.base.normalised(np.asarray(wave, float) / (1.0 + self.v_kms / C_KMS))
+
+
+@lru_cache(maxsize=4)
+def default_spectrum() -> G2LineForest:
+    """The offline default: :class:`G2LineForest` with solar parameters."""
+    return G2LineForest()
+
+
+def resolve_spectrum(spectrum) -> Spectrum:
+    """None -> :func:`default_spectrum`; a :class:`Spectrum` unchanged; a path -> loaded
+    (a PHOENIX ``*PHOENIX*HiRes*.fits`` file with its WAVE file beside it, else
+    :func:`load_spectrum`)."""
+    if spectrum is None:
+        return default_spectrum()
+    if isinstance(spectrum, Spectrum):
+        return spectrum
+    path = Path(str(spectrum))
+    if "PHOENIX" in path.name.upper() and not path.name.upper().startswith("WAVE_"):
+        return load_phoenix(path)
+    return load_spectrum(path)
