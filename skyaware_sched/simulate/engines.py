@@ -1,0 +1,431 @@
+"""The two contamination engines: brute-force Monte Carlo and fast noise propagation.
+
+Both start from the same noiseless forward-model templates (electrons per extracted pixel,
+docs/dev/interfaces.md) and the same CCF operator, correction code and Gaussian fit.
+
+Notation (per exposure): s = star_scale(V) * t/t0 and k = sky_scale(sky_sb) * t/t0 scale
+the noiseless star and sky templates; rho = k / s. The fitted RV is invariant under a
+common scaling of the CCF, so every mean quantity depends on (rho, dv) only, and every
+noise term is a rho-dependent constant divided by s (photon noise) or s^2 (read noise).
+
+``montecarlo`` (Roy et al. 2020, Sect. 2): draws Poisson star, sky and sky-fibre photons,
+Gaussian read noise and bundle counts for every realisation of the full spectra; the
+science spectrum with and without the sky share the same star photons and read noise
+(paired); every correction method is applied to the same realisations. Chunks of
+realisations run in threads (numpy releases the GIL in its samplers and BLAS), each with
+its own ``SeedSequence`` derived from (seed, cell), so results are deterministic whatever
+the number of workers.
+
+``fast``: the CCF is linear in the spectrum. Noiseless CCFs are computed once per dv (from
+forward-model templates shifted at high resolution for *every* dv: no shift-the-CCF
+approximation), the noise covariance in CCF space is M diag(var) M^T, the fit is
+linearised (gradient g of the fitted centre w.r.t. the CCF, :func:`~.ccf.fit_gradient`):
+
+* bias = F(mean corrected CCF) - F(star CCF)                           (paired star noise)
+* sigma^2 = (g - g0)^T (A/s + R/s^2) (g - g0) + rho g^T B g / s       (science fibre)
+            + u^T (rho Bf + L) u / s + u^T R u / s^2                    (sky fibre)
+            + w^2 (rho c_b / s + r_b / s^2)                            (bundle)
+* floor^2 = g0^T (A/s + R/s^2) g0
+
+with A, B, Bf, L, R the CCF covariances of the unit star, sky (science fibre), sky (sky
+fibre) and leaked-star (sky fibre) templates and of the read noise (the same per pixel in
+both fibres), g0 the gradient at the star CCF, (u, w) the sky-fibre and bundle weights of
+the correction (:meth:`~.corrections.Correction.fibre_weights`), c_b, r_b the bundle
+electrons per unit sky and its read-noise variance. All gradients here are per unit s
+(the CCF of the mean spectrum divided by s).
+"""
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InputError
+from .ccf import CCFOperator, fit_gaussian, fit_gaussian_batch, fit_gradient, fit_window
+from .corrections import Correction, check_method, continuum_functional
+from .noise import chunk_seeds, draw_photons, draw_read_noise
+
+KMS_TO_MS = 1000.0
+ENGINES = ("fast", "montecarlo")
+
+
+# ----------------------------------------------------------------------------- set-up
+
+def covariance_operator(op: CCFOperator) -> sp.csr_matrix:
+    """Sparse K (n_v*n_v, n_pix) with K @ var = upper triangle of M diag(var) M^T, flattened.
+
+    One sparse product then gives the CCF covariance of many spectra at once (~20x faster
+    than forming M diag(var) M^T for each)."""
+    m = op.matrix.tocsc()
+    n_v = m.shape[0]
+    lengths = np.diff(m.indptr)
+    rows, cols, vals = [], [], []
+    for ell in np.unique(lengths[lengths > 0]):
+        c = np.nonzero(lengths == ell)[0]
+        idx = m.indptr[c][:, None] + np.arange(ell)[None, :]
+        r, d = m.indices[idx], m.data[idx]
+        upper = r[:, :, None] <= r[:, None, :]
+        pair = r[:, :, None] * n_v + r[:, None, :]
+        rows.append(pair[upper])
+        cols.append(np.broadcast_to(c[:, None, None], upper.shape)[upper])
+        vals.append((d[:, :, None] * d[:, None, :])[upper])
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(n_v * n_v, m.shape[1]))
+
+
+def _unflatten_cov(flat, n_v):
+    """(n_v*n_v, n) upper-triangle columns -> (n, n_v, n_v) symmetric matrices."""
+    c = np.asarray(flat).T.reshape(-1, n_v, n_v)
+    return c + np.triu(c, 1).transpose(0, 2, 1)
+
+
+def _bundle(fm):
+    """(electrons per unit sky, read-noise variance) of the bundle, or (nan, 0)."""
+    try:
+        b = fm.bundle_counts(0.0)
+    except (InputError, AttributeError):
+        return np.nan, 0.0
+    return float(b.electrons_per_unit_sky), float(b.read_noise_var)
+
+
+def _solar_twin(fm):
+    """The forward model's calibration twin with a solar sky SED (for the bundle relation
+    a pipeline would calibrate); the model itself when its sky is already solar."""
+    if getattr(fm, "sky_sed_slope", 0.0) == 0.0:
+        return fm
+    return type(fm)(fm.instrument, spectrum=fm.spectrum, airmass=fm.airmass,
+                        seeing_arcsec=fm.seeing_arcsec, site=fm.site.id, psf=fm.psf_model,
+                        oversample=fm.oversample, max_shift_kms=fm.max_shift_kms)
+
+
+@dataclass
+class DvTerms:
+    """Noiseless CCFs and CCF covariances for a set of dv (arrays lead with n_dv)."""
+
+    dv_kms: np.ndarray
+    b_true: np.ndarray          # science-fibre true sky CCF, unit sky scale
+    bf_true: np.ndarray         # sky-fibre true sky CCF (true throughput, true SED)
+    b_model: np.ndarray         # science-fibre model (solar) sky CCF
+    bf_model: np.ndarray        # sky-fibre model sky CCF (calibrated throughput, solar)
+    cov_b: np.ndarray           # (n_dv, n_v, n_v)
+    cov_bf: np.ndarray
+
+
+class Setup:
+    """Everything that depends on the instrument and conditions but not on V, sky, t.
+
+    ``fm`` is a :class:`~.forward.ForwardModel` (or any object with its interface). The
+    sky-fibre imperfections are read from it: ``sky_fibre_throughput_ratio`` (true),
+    ``instrument.sky_fibre_relative_throughput`` (calibrated), ``sky_fibre_star_template``
+    and ``sky_model_template`` (solar model vs the true ``sky_template``)."""
+
+    def __init__(self, fm, *, scheme: str = "box", dv_chunk: int = 16):
+        self.fm = fm
+        self.op = CCFOperator(fm.wave, scheme=scheme)
+        self.v = self.op.velocities_kms
+        self.n_v = self.v.size
+        self.window = fit_window(self.v, self.op.center_kms)
+        self.kmat = covariance_operator(self.op)
+        self.star_t = np.asarray(fm.star_template(), dtype=float)
+        self.read_var = np.broadcast_to(np.asarray(fm.read_noise_var, dtype=float),
+                                        self.star_t.shape)
+        self.a = self.op(self.star_t)
+        cov = _unflatten_cov(self.kmat @ np.stack([self.star_t.ravel(),
+                                                   self.read_var.ravel()], axis=1), self.n_v)
+        self.cov_a, self.cov_r = cov[0], cov[1]
+        fit0 = fit_gaussian(self.v, self.a, center_kms=self.op.center_kms)
+        self.p0 = fit_gaussian_batch(self.v, self.a, fit0.params)
+        self.rv0 = float(self.p0[2])
+        self.fit0 = fit0
+        self.g0 = fit_gradient(self.v, self.a, self.p0)
+        inst = getattr(fm, "instrument", None)
+        self.has_sky_fibre = bool(getattr(inst, "has_sky_fibre", True))
+        self.ratio_true = float(getattr(fm, "sky_fibre_throughput_ratio", 1.0))
+        self.ratio_calibrated = float(getattr(inst, "sky_fibre_relative_throughput", 1.0))
+        leak = (np.asarray(fm.sky_fibre_star_template(), dtype=float)
+                if hasattr(fm, "sky_fibre_star_template") else np.zeros_like(self.star_t))
+        self.leak_t = leak
+        self.leak_a = self.op(leak)
+        self.cov_leak = _unflatten_cov(self.kmat @ leak.ravel()[:, None], self.n_v)[0]
+        self.bundle_unit, self.bundle_read_var = _bundle(fm)
+        self.bundle_unit_model = (_bundle(_solar_twin(fm))[0]
+                                  if np.isfinite(self.bundle_unit) else np.nan)
+        self.solar_sky = getattr(fm, "sky_sed_slope", 0.0) == 0.0
+        self.exptime_std = float(fm.exptime_s)
+        self.dv_chunk = int(dv_chunk)
+        self._dv_cache: dict[float, tuple] = {}
+
+    def capabilities(self) -> dict:
+        return {"sky_fibre": self.has_sky_fibre, "bundle": bool(np.isfinite(self.bundle_unit))}
+
+    def templates(self, dv_kms):
+        """(sky_true, sky_model, fibre_true) electrons for unit sky, (n_dv, n_orders, n_pix)."""
+        dv = np.atleast_1d(np.asarray(dv_kms, dtype=float))
+        sky = np.asarray(self.fm.sky_template(dv), dtype=float)
+        model = sky if self.solar_sky else np.asarray(self.fm.sky_model_template(dv), float)
+        fib = (np.asarray(self.fm.sky_fibre_template(dv), dtype=float) if self.has_sky_fibre
+               else np.zeros_like(sky))
+        return sky, model, fib
+
+    # -- per dv
+    def dv_terms(self, dv_kms, progress=None) -> DvTerms:
+        dv = np.atleast_1d(np.asarray(dv_kms, dtype=float))
+        missing = [float(d) for d in np.unique(dv) if float(d) not in self._dv_cache]
+        for i in range(0, len(missing), self.dv_chunk):
+            part = np.array(missing[i:i + self.dv_chunk])
+            sky, model, fib = self.templates(part)
+            n = part.size
+            flat_sky = sky.reshape(n, -1)
+            b_true = self.op.matrix @ flat_sky.T                     # (n_v, n)
+            b_model = b_true if self.solar_sky else self.op.matrix @ model.reshape(n, -1).T
+            cov_b = _unflatten_cov(self.kmat @ flat_sky.T, self.n_v)
+            # the sky-fibre spectrum is usually the science one times a throughput ratio:
+            # verify it, and propagate its covariance exactly otherwise
+            ratio = self.ratio_true
+            if self.has_sky_fibre and np.allclose(fib, ratio * sky, rtol=1e-12, atol=0):
+                bf_true, cov_bf = ratio * b_true, ratio * cov_b
+            else:
+                flat_fib = fib.reshape(n, -1)
+                bf_true = self.op.matrix @ flat_fib.T
+                cov_bf = _unflatten_cov(self.kmat @ flat_fib.T, self.n_v)
+            bf_model = self.ratio_calibrated * b_model
+            for j, d in enumerate(part):
+                self._dv_cache[float(d)] = (b_true[:, j], bf_true[:, j], b_model[:, j],
+                                            bf_model[:, j], cov_b[j], cov_bf[j])
+            if progress is not None:
+                progress(n)
+        rows = [self._dv_cache[float(d)] for d in dv]
+        return DvTerms(dv, *(np.array([r[i] for r in rows]) for i in range(6)))
+
+    def correction(self, method: str, terms: DvTerms, i: int) -> Correction:
+        """The correction for dv index i (models calibrated: solar SED, nominal throughput)."""
+        if method == "none":
+            return Correction("none")
+        b_model, bf_model = terms.b_model[i], terms.bf_model[i]
+        if method in ("ccf_subtraction", "model_subtraction"):
+            if not self.has_sky_fibre:
+                raise InputError(f"method {method!r} needs a sky fibre", field="method")
+            h = continuum_functional(self.v, terms.dv_kms[i], self.fit0.sigma_kms, self.window)
+            if method == "ccf_subtraction":
+                return Correction(method, alpha=float((h @ b_model) / (h @ bf_model)))
+            return Correction(method, h=h, h_model=float(h @ bf_model), model_ccf=b_model)
+        if method == "broadband":
+            if not np.isfinite(self.bundle_unit):
+                raise InputError("method 'broadband' needs a fibre-bundle imager",
+                                 field="method")
+            return Correction(method, model_ccf=b_model,
+                              counts_per_unit_sky=self.bundle_unit_model)
+        raise InputError(f"unknown method {method!r}", field="method")
+
+
+# ------------------------------------------------------------------------- results
+
+@dataclass
+class CellStats:
+    """Per-cell results (m/s, (m/s)^2), arrays shaped like the requested cells."""
+
+    bias_ms: np.ndarray
+    sigma_ms: np.ndarray
+    floor_ms: np.ndarray
+    full_ms: np.ndarray
+    var_sky_photon_ms2: np.ndarray
+    var_read_ms2: np.ndarray
+    var_star_ms2: np.ndarray
+    bias_se_ms: np.ndarray | None = None
+    sigma_se_ms: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _exposure_factor(setup: Setup, exptime_s):
+    if exptime_s is None:
+        return 1.0
+    if not (np.isfinite(exptime_s) and exptime_s > 0):
+        raise InputError("exposure time must be > 0 s", field="exptime_s")
+    return float(exptime_s) / setup.exptime_std
+
+
+def _quad(g, cov, h=None):
+    """g^T C h batched: g (..., n), cov (..., n, n)."""
+    h = g if h is None else h
+    return np.einsum("...i,...ij,...j->...", g, cov, h)
+
+
+# ------------------------------------------------------------------------- fast engine
+
+def fast_grid(setup: Setup, method: str, vmag, sky_sb, dv_kms, *, exptime_s=None,
+              progress=None) -> CellStats:
+    """Fast engine over a (n_vmag, n_sky, n_dv) grid (see module docstring)."""
+    check_method(method)
+    fm = setup.fm
+    vmag = np.atleast_1d(np.asarray(vmag, dtype=float))
+    sky_sb = np.atleast_1d(np.asarray(sky_sb, dtype=float))
+    dv = np.atleast_1d(np.asarray(dv_kms, dtype=float))
+    tf = _exposure_factor(setup, exptime_s)
+    s = fm.star_scale(vmag)[:, None] * tf                        # (nV, 1)
+    k = fm.sky_scale(sky_sb)[None, :] * tf                       # (1, nS)
+    rho_cell = (k / s)                                           # (nV, nS)
+    key = np.round(np.log10(rho_cell), 10)
+    ukey, inverse = np.unique(key.ravel(), return_inverse=True)
+    rho = 10.0 ** ukey                                           # (nR,)
+    terms = setup.dv_terms(dv, progress=progress)
+    n_dv, n_r = dv.size, rho.size
+    corrs = [setup.correction(method, terms, i) for i in range(n_dv)]
+    means = np.empty((n_dv, n_r, setup.n_v))
+    for i, corr in enumerate(corrs):
+        sci = setup.a[None] + rho[:, None] * terms.b_true[i][None]
+        fib = rho[:, None] * terms.bf_true[i][None] + setup.leak_a[None]
+        counts = rho * setup.bundle_unit if method == "broadband" else None
+        means[i] = corr.apply(sci, fib, counts)
+    p = fit_gaussian_batch(setup.v, means, setup.p0)               # (n_dv, n_r, 4)
+    grad = fit_gradient(setup.v, means, p)                         # (n_dv, n_r, n_v)
+    rv = p[..., 2].T                                               # (n_r, n_dv)
+    names = ("star_pair", "read_pair", "sky_sci", "sky_fib", "leak", "read_fib",
+             "bundle_sky", "bundle_read", "tot_star", "tot_read")
+    q = {name: np.zeros((n_r, n_dv)) for name in names}
+    for i, corr in enumerate(corrs):
+        g = grad[i]
+        dg = g - setup.g0[None]
+        u, w = corr.fibre_weights(g)
+        q["star_pair"][:, i] = _quad(dg, setup.cov_a)
+        q["read_pair"][:, i] = _quad(dg, setup.cov_r)
+        q["sky_sci"][:, i] = rho * _quad(g, terms.cov_b[i])
+        q["tot_star"][:, i] = _quad(g, setup.cov_a)
+        q["tot_read"][:, i] = _quad(g, setup.cov_r)
+        if method in ("ccf_subtraction", "model_subtraction"):
+            q["sky_fib"][:, i] = rho * _quad(u, terms.cov_bf[i])
+            q["leak"][:, i] = _quad(u, setup.cov_leak)
+            q["read_fib"][:, i] = _quad(u, setup.cov_r)
+        if method == "broadband":
+            q["bundle_sky"][:, i] = w ** 2 * rho * setup.bundle_unit
+            q["bundle_read"][:, i] = w ** 2 * setup.bundle_read_var
+    # expand to cells: (nV, nS, n_dv)
+    shape = (vmag.size, sky_sb.size, n_dv)
+    idx = inverse.reshape(vmag.size, sky_sb.size)
+    inv_s = (1.0 / s)[:, :, None] * np.ones(shape)
+    inv_s2 = inv_s ** 2
+    c = KMS_TO_MS ** 2
+    pick = {name: arr[idx] for name, arr in q.items()}
+    var_sky = c * (pick["sky_sci"] + pick["sky_fib"] + pick["bundle_sky"]) * inv_s
+    var_read = c * (pick["read_pair"] * inv_s2 + pick["read_fib"] * inv_s2
+                    + pick["bundle_read"] * inv_s2)
+    var_star = c * (pick["star_pair"] + pick["leak"]) * inv_s
+    sigma = np.sqrt(var_sky + var_read + var_star)
+    bias = KMS_TO_MS * (rv[idx] - setup.rv0)
+    floor = KMS_TO_MS * np.sqrt(_quad(setup.g0, setup.cov_a) * inv_s
+                                + _quad(setup.g0, setup.cov_r) * inv_s2)
+    total_with = c * ((pick["tot_star"] + pick["sky_sci"] + pick["sky_fib"] + pick["leak"]
+                       + pick["bundle_sky"]) * inv_s
+                      + (pick["tot_read"] + pick["read_fib"] + pick["bundle_read"]) * inv_s2)
+    full = np.abs(bias) + np.sqrt(total_with)
+    return CellStats(bias, sigma, floor, full, var_sky, var_read, var_star)
+
+
+# ------------------------------------------------------------------- Monte-Carlo engine
+
+def montecarlo_cell(setup: Setup, methods, vmag: float, sky_sb: float, dv_kms: float, *,
+                    realizations: int = 1000, seed: int = 0, exptime_s=None, cell_key=(0,),
+                    chunk_size: int = 25, workers: int | None = None):
+    """Brute-force realisations of full spectra for one (V, sky, dv) cell.
+
+    Returns {method: dict(rv_with, rv_without)} in km/s (arrays of ``realizations``) and the
+    noiseless zero point ``rv0``."""
+    methods = [check_method(m) for m in methods]
+    if realizations < 2:
+        raise InputError("need at least 2 realisations", field="realizations")
+    fm = setup.fm
+    tf = _exposure_factor(setup, exptime_s)
+    s = float(fm.star_scale(vmag)) * tf
+    k = float(fm.sky_scale(sky_sb)) * tf
+    terms = setup.dv_terms([dv_kms])
+    corrs = {m: setup.correction(m, terms, 0) for m in methods}
+    sky_t, _, fib_t = (x[0] for x in setup.templates([dv_kms]))
+    star_e = s * setup.star_t
+    sky_e = k * sky_t
+    fib_e = k * fib_t + s * setup.leak_t
+    counts_e = k * setup.bundle_unit if np.isfinite(setup.bundle_unit) else 0.0
+    n_chunks = int(np.ceil(realizations / chunk_size))
+    seeds = chunk_seeds(seed, cell_key, n_chunks)
+    sizes = [min(chunk_size, realizations - i * chunk_size) for i in range(n_chunks)]
+    shape = setup.star_t.shape
+    op = setup.op
+
+    def run(j):
+        rng = np.random.Generator(np.random.PCG64(seeds[j]))
+        n = sizes[j]
+        star = draw_photons(rng, star_e, n) + draw_read_noise(rng, setup.read_var, shape, n)
+        c_without = op(star)
+        c_with = c_without + op(draw_photons(rng, sky_e, n))
+        c_fib = op(draw_photons(rng, fib_e, n) + draw_read_noise(rng, setup.read_var, shape, n))
+        counts = (rng.poisson(counts_e, size=n)
+                  + rng.standard_normal(n) * np.sqrt(setup.bundle_read_var))
+        out = {"without": fit_gaussian_batch(op.velocities_kms, c_without, setup.p0)[:, 2]}
+        for m, corr in corrs.items():
+            out[m] = fit_gaussian_batch(op.velocities_kms, corr.apply(c_with, c_fib, counts),
+                                        setup.p0)[:, 2]
+        return out
+
+    workers = workers or min(os.cpu_count() or 1, 2)
+    if workers > 1 and n_chunks > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            parts = list(pool.map(run, range(n_chunks)))
+    else:
+        parts = [run(j) for j in range(n_chunks)]
+    without = np.concatenate([p["without"] for p in parts])
+    return {m: {"rv_with": np.concatenate([p[m] for p in parts]), "rv_without": without}
+            for m in methods}, setup.rv0
+
+
+def montecarlo_stats(samples: dict, rv0: float) -> dict:
+    """bias, sigma, floor, full (m/s) and standard errors from paired realisations."""
+    w, wo = samples["rv_with"], samples["rv_without"]
+    n = w.size
+    diff = (w - wo) * KMS_TO_MS
+    bias, sigma = float(np.mean(diff)), float(np.std(diff, ddof=1))
+    floor = float(np.std(wo, ddof=1) * KMS_TO_MS)
+    full = abs(float(np.mean(w) - rv0) * KMS_TO_MS) + float(np.std(w, ddof=1) * KMS_TO_MS)
+    return {"bias_ms": bias, "sigma_ms": sigma, "floor_ms": floor, "full_ms": full,
+            "bias_se_ms": sigma / np.sqrt(n), "sigma_se_ms": sigma / np.sqrt(2 * (n - 1)),
+            "floor_se_ms": floor / np.sqrt(2 * (n - 1)), "n": n}
+
+
+def montecarlo_grid(setup: Setup, method: str, vmag, sky_sb, dv_kms, *, exptime_s=None,
+                    realizations: int = 1000, seed: int = 0, progress=None,
+                    linear_split: CellStats | None = None) -> CellStats:
+    """Monte-Carlo engine over a (n_vmag, n_sky, n_dv) grid. Variance components are the
+    Monte-Carlo sigma^2 split in the proportions of the linearised components
+    (``linear_split``, from the fast engine), as sampling cannot separate them."""
+    vmag = np.atleast_1d(np.asarray(vmag, dtype=float))
+    sky_sb = np.atleast_1d(np.asarray(sky_sb, dtype=float))
+    dv = np.atleast_1d(np.asarray(dv_kms, dtype=float))
+    shape = (vmag.size, sky_sb.size, dv.size)
+    out = {name: np.empty(shape) for name in
+           ("bias_ms", "sigma_ms", "floor_ms", "full_ms", "bias_se_ms", "sigma_se_ms")}
+    for i, vm in enumerate(vmag):
+        for j, sb in enumerate(sky_sb):
+            for d, dvk in enumerate(dv):
+                samples, rv0 = montecarlo_cell(setup, [method], vm, sb, dvk,
+                                               realizations=realizations, seed=seed,
+                                               exptime_s=exptime_s, cell_key=(i, j, d))
+                st = montecarlo_stats(samples[method], rv0)
+                for name in out:
+                    out[name][i, j, d] = st[name]
+                if progress is not None:
+                    progress(1)
+    if linear_split is None:
+        linear_split = fast_grid(setup, method, vmag, sky_sb, dv, exptime_s=exptime_s)
+    lin_total = (linear_split.var_sky_photon_ms2 + linear_split.var_read_ms2
+                 + linear_split.var_star_ms2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(lin_total > 0, out["sigma_ms"] ** 2 / lin_total, 0.0)
+    return CellStats(out["bias_ms"], out["sigma_ms"], out["floor_ms"], out["full_ms"],
+                     linear_split.var_sky_photon_ms2 * scale, linear_split.var_read_ms2 * scale,
+                     linear_split.var_star_ms2 * scale, out["bias_se_ms"], out["sigma_se_ms"])
+
+
+def timer():
+    t0 = time.perf_counter()
+    return lambda: time.perf_counter() - t0
