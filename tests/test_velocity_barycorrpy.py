@@ -174,10 +174,32 @@ def test_barycentric_correction_matches_barycorrpy(de421_bsp):
     assert ours.shape == reference.shape == (len(sub), len(times))
     assert np.abs(reference).max() > 10_000  # a real, large correction
     assert np.abs(ours - reference).max() < 0.01  # 1 cm/s
+    full_reference = reference
+
+    # no parallax (e.g. a KPF-CC request.csv: proper motion and epoch only): barycorrpy's
+    # px = 0 treatment (direction propagated by the proper motion, no stellar velocity terms)
+    csv_path = de421_bsp.parent / "no_parallax.csv"
+    csv_path.write_text("name,ra,dec,pmra,pmdec,epoch\n"
+                        "fast,178.26735321,37.69282695,4002.655,-5817.800,2016.0\n"
+                        "slow,300.0,-10.0,0,0,2000.0\n")
+    from skyaware_sched.targets import read_targets
+
+    nopx = read_targets(csv_path)
+    assert not nopx.parallax_known.any()
+    job["stars"] = [{"ra": float(nopx.coords.ra.deg[i]), "dec": float(nopx.coords.dec.deg[i]),
+                     "epoch_jd": float(nopx.coords.obstime.tdb.jd[i]),
+                     "pmra": [4002.655, 0.0][i], "pmdec": [-5817.8, 0.0][i], "px": 0.0,
+                     "rv_ms": 0.0} for i in range(2)]
+    proc = subprocess.run([sys.executable, "-c", _RUNNER], input=json.dumps(job),
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    reference = np.array(json.loads(proc.stdout.strip().splitlines()[-1]))
+    ours = barycentric_correction(nopx, times, site.location).to_value(u.m / u.s)
+    assert np.abs(ours - reference).max() < 0.01
 
     # a bare RA/Dec (no space motion) is measurably worse for the fast movers (FACTS 7)
     from astropy.coordinates import SkyCoord
 
     bare = SkyCoord(ra=c.ra, dec=c.dec)
     bare_bc = barycentric_correction(bare, times, site.location).to_value(u.m / u.s)
-    assert np.abs(bare_bc - reference).max() > 0.1
+    assert np.abs(bare_bc - full_reference).max() > 0.1
