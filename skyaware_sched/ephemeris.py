@@ -29,7 +29,6 @@ degrees of the horizon.
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import astropy.units as u
@@ -143,16 +142,15 @@ class SunMoon:
         self.times = as_time_array(times)
         self.location = location
         t = self.times
-        with warnings.catch_warnings():
-            # beyond the IERS tables astropy warns once per call; keep one warning
-            warnings.simplefilter("once")
-            sun = get_body("sun", t, location)
-            moon = get_body("moon", t, location)
-            frame = AltAz(obstime=t, location=location, pressure=0 * u.hPa)
-            sun_aa = sun.transform_to(frame)
-            moon_aa = moon.transform_to(frame)
-            self._c2t = self._celestial_to_enu(t, location)
-            self._v_obs = self._observer_velocity_c(t, location)
+        # Beyond the IERS tables astropy warns (UT1, polar motion) and carries on; the
+        # caller's warning filters decide what is shown (the CLI prints one line).
+        sun = get_body("sun", t, location)
+        moon = get_body("moon", t, location)
+        frame = AltAz(obstime=t, location=location, pressure=0 * u.hPa)
+        sun_aa = sun.transform_to(frame)
+        moon_aa = moon.transform_to(frame)
+        self._c2t = self._celestial_to_enu(t, location)
+        self._v_obs = self._observer_velocity_c(t, location)
 
         self.sun_alt_deg = np.asarray(sun_aa.alt.deg, dtype=float)
         self.sun_az_deg = np.asarray(sun_aa.az.deg, dtype=float)
