@@ -21,7 +21,7 @@ numpy instead of one astropy transform per target:
 Neglected: gravitational light deflection by the Sun (< 0.01 arcsec more than 45 deg from
 the Sun, 1.75 arcsec at the limb), the stars' parallax and proper motion since the
 coordinates' epoch (the targets' ICRS RA/Dec are used as given). Measured agreement with
-astropy ``AltAz(pressure=0)``: a few milli-arcseconds at worst
+astropy ``AltAz(pressure=0)``: 0.07 arcsec at worst, 0.004 arcsec median
 (``tests/test_ephemeris.py`` requires < 0.01 deg = 36 arcsec and < 0.5 arcsec).
 Altitudes are geometric (no refraction) everywhere in the sky model: the KS91 and twilight
 fits are functions of true zenith distance, and refraction only matters within a few
