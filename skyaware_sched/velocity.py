@@ -19,8 +19,8 @@ location: an ``EarthLocation``, a :class:`~skyaware_sched.sites.Site` or a site 
 - :func:`star_observed_velocity` -> m/s (n_targets, n_times): the star's apparent
   topocentric velocity c z_topo with 1 + z_topo = (1 + RV_cat/c) / (1 + z_b); NaN where the
   catalogue RV is unknown.
-- :func:`contaminant_velocity` -> m/s: ``"sun"`` (sunlight scattered in the atmosphere:
-  the Sun-observer range rate), ``"moon"`` (sunlight reflected by the Moon:
+- :func:`contaminant_velocity` -> m/s: ``"sun"`` (alias ``"twilight"``, the sky model's
+  component name; sunlight scattered in the atmosphere: the Sun-observer range rate), ``"moon"`` (sunlight reflected by the Moon:
   d/dt(|Sun-Moon| + |Moon-observer|)), shape (n_times,); ``"zodiacal"`` (sunlight scattered
   by interplanetary dust along the target's line of sight, simple circular-dust model
   below), shape (n_targets, n_times), needs ``targets=``. Light travel time is ignored
@@ -93,6 +93,10 @@ DEFAULT_CATALOGUE_ZERO_POINT = "absolute"
 #: gravitational redshift and convective blueshift add a few 0.1 km/s.
 DEFAULT_RV_ERR_KMS = 0.5
 SOURCES = ("moon", "sun", "zodiacal")
+#: sky-model component name -> contaminant source ("twilight" is sunlight scattered in the
+#: atmosphere, i.e. source "sun")
+SKY_COMPONENT_SOURCE = {"moon": "moon", "twilight": "sun", "sun": "sun",
+                        "zodiacal": "zodiacal"}
 #: Earth's mean orbital speed (km/s) for the circular-dust model, v = 29.78 r^-1/2
 V_CIRC_1AU_KMS = 29.78
 _OBLIQUITY_J2000_RAD = np.deg2rad(23.4392911)
@@ -298,10 +302,10 @@ def solar_shifts_for(catalogue_zero_point: str) -> bool:
 
 def _check_source(source: str) -> str:
     text = str(source).lower()
-    if text not in SOURCES:
+    if text not in SKY_COMPONENT_SOURCE:
         raise InputError(f"unknown contaminant source {source!r}; expected one of "
-                         f"{', '.join(SOURCES)}", field="source")
-    return text
+                         f"{', '.join(SOURCES)} (or 'twilight' = 'sun')", field="source")
+    return SKY_COMPONENT_SOURCE[text]
 
 
 def contaminant_velocity(time, location, source: str, include_solar_shifts: bool = True, *,

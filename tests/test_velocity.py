@@ -108,6 +108,8 @@ def test_solar_shifts():
         on = V.contaminant_velocity(t, KPNO, source, True).to_value(u.m / u.s)
         off = V.contaminant_velocity(t, KPNO, source, False).to_value(u.m / u.s)
         assert on - off == pytest.approx(636.0 + V.SOLAR_CONVECTIVE_BLUESHIFT_MS)
+    twilight = V.contaminant_velocity(t, KPNO, "twilight", True)
+    assert twilight == V.contaminant_velocity(t, KPNO, "sun", True)  # sky-model name
     assert V.solar_shifts_for("absolute") is True
     assert V.solar_shifts_for("solar_system") is False
     with pytest.raises(InputError):

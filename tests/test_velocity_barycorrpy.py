@@ -173,6 +173,7 @@ def test_barycentric_correction_matches_barycorrpy(de421_bsp):
     ours = barycentric_correction(sub, times, site.location).to_value(u.m / u.s)
     assert ours.shape == reference.shape == (len(sub), len(times))
     assert np.abs(reference).max() > 10_000  # a real, large correction
+    print(f"max |ours - barycorrpy| = {np.abs(ours - reference).max() * 1000:.2f} mm/s")
     assert np.abs(ours - reference).max() < 0.01  # 1 cm/s
     full_reference = reference
 
@@ -195,6 +196,7 @@ def test_barycentric_correction_matches_barycorrpy(de421_bsp):
     assert proc.returncode == 0, proc.stderr[-3000:]
     reference = np.array(json.loads(proc.stdout.strip().splitlines()[-1]))
     ours = barycentric_correction(nopx, times, site.location).to_value(u.m / u.s)
+    print(f"no parallax: max |ours - barycorrpy| = {np.abs(ours - reference).max() * 1000:.2f} mm/s")
     assert np.abs(ours - reference).max() < 0.01
 
     # a bare RA/Dec (no space motion) is measurably worse for the fast movers (FACTS 7)
@@ -202,4 +204,5 @@ def test_barycentric_correction_matches_barycorrpy(de421_bsp):
 
     bare = SkyCoord(ra=c.ra, dec=c.dec)
     bare_bc = barycentric_correction(bare, times, site.location).to_value(u.m / u.s)
+    print(f"bare RA/Dec: max |diff| = {np.abs(bare_bc - full_reference).max():.2f} m/s")
     assert np.abs(bare_bc - full_reference).max() > 0.1

@@ -53,3 +53,8 @@ def test_velocity_bad_input_exit_2_without_traceback(tmp_path):
                            str(bad), "--time", "2027-03-15T06:00"], capture_output=True,
                           text=True, timeout=120)
     assert "row 1" in proc.stderr and "dec" in proc.stderr
+
+
+def test_velocity_cli_runs_offline(no_network, capsys):
+    assert main(["velocity", "--time", "2027-03-15T06:00", "--site", "maunakea"]) == 0
+    assert "v_moon" in capsys.readouterr().out
