@@ -348,7 +348,7 @@ def _epoch(value: str, file, row, field) -> float:
     return x
 
 
-def _unit_for(units: dict, original_label, canon):
+def _unit_for(units: dict, original_label, canon, file=None):
     """astropy unit of an ECSV column converted to the canonical unit, or None."""
     unit = units.get(original_label)
     if unit is None:
@@ -362,7 +362,7 @@ def _unit_for(units: dict, original_label, canon):
         return u.Quantity(1.0, unit).to(target).value * target
     except u.UnitConversionError:
         raise InputError(f"column unit {unit} cannot be converted to {target}",
-                         field=str(original_label)) from None
+                         file=file, field=str(original_label)) from None
 
 
 def _build(raw: pd.DataFrame, units: dict, file: str) -> TargetList:
@@ -381,12 +381,12 @@ def _build(raw: pd.DataFrame, units: dict, file: str) -> TargetList:
 
     def scale(canon):
         col = inverse.get(canon)
-        q = _unit_for(units, col, canon) if col is not None else None
+        q = _unit_for(units, col, canon, file) if col is not None else None
         return 1.0 if q is None or canon in ("ra", "dec") else float(q.value)
 
     scales = {c: scale(c) for c in rows}
-    ra_unit = _unit_for(units, inverse["ra"], "ra")
-    dec_unit = _unit_for(units, inverse["dec"], "dec")
+    ra_unit = _unit_for(units, inverse["ra"], "ra", file)
+    dec_unit = _unit_for(units, inverse["dec"], "dec", file)
     seen_names: dict[str, int] = {}
     for i in range(n):
         r = i + 1

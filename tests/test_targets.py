@@ -12,7 +12,8 @@ import pytest
 from skyaware_sched.errors import InputError
 from skyaware_sched.targets import RV_LIMIT_KMS, TargetList, demo_targets, read_targets
 
-REFERENCE = Path("/work/shared/reference/rv_stars.csv")
+# the verbatim copy of the project's reference list (FACTS 9) the demo list is built from
+REFERENCE = Path(__file__).resolve().parents[1] / "skyaware_sched" / "data" / "rv_stars_reference.csv"
 
 
 def write(tmp_path, text, name="t.csv"):
@@ -223,3 +224,15 @@ def test_bad_other_fields(tmp_path):
     _bad(tmp_path, "name,ra,dec,epoch\na,1,1,soon\n", row=1, field="epoch")
     _bad(tmp_path, "name,ra,dec,ra_deg\na,1,1,1\n", field="ra_deg", match="both mean")
     _bad(tmp_path, "name,ra,dec,pmra\na,1,1,inf\n", row=1, field="pmra", match="finite")
+
+
+def test_bad_ecsv_unit(tmp_path):
+    from astropy.table import Table
+
+    tab = Table({"name": ["x"], "ra": [1.0] * u.deg, "dec": [2.0] * u.deg,
+                 "rv_kms": [3.0] * u.deg})
+    p = tmp_path / "bad_unit.ecsv"
+    tab.write(p, format="ascii.ecsv")
+    with pytest.raises(InputError, match="cannot be converted") as info:
+        read_targets(p)
+    assert info.value.file == str(p) and info.value.field == "rv_kms"

@@ -1,6 +1,10 @@
 """Rebuild ``demo_targets.csv`` from the project's reference list of bright RV stars.
 
-    python -m skyaware_sched.data.build_demo_targets /work/shared/reference/rv_stars.csv
+    python -m skyaware_sched.data.build_demo_targets [rv_stars_reference.csv]
+
+The source, ``rv_stars_reference.csv`` beside this file, is a verbatim copy of the
+project's reference list (``/work/shared/reference/rv_stars.csv``, FACTS 9), kept in the
+package so that the demo list's provenance (and its test) travel with the code.
 
 Only COMPLETE rows are kept (position, proper motion, parallax, V and RV all present):
 nothing is guessed. Rows lacking V or RV are left out and listed on stderr. Scheduling
@@ -60,7 +64,7 @@ def build(src: Path) -> tuple[pd.DataFrame, list[str]]:
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
-    src = Path(argv[0] if argv else "/work/shared/reference/rv_stars.csv")
+    src = Path(argv[0]) if argv else Path(__file__).with_name("rv_stars_reference.csv")
     out, left_out = build(src)
     dest = Path(__file__).with_name("demo_targets.csv")
     with dest.open("w", encoding="utf-8", newline="") as fh:
