@@ -189,3 +189,14 @@ def test_sky_cli_beyond_iers_warns_and_answers(capsys):
     captured = capsys.readouterr()
     assert "warning" in captured.err and "IERS" in captured.err
     assert np.isfinite(json.loads(captured.out)["total_sb_vmag_arcsec2"])
+
+
+def test_to_dataframe(kpno):
+    times = Time("2027-03-17T04:00") + np.arange(3) * u.hour
+    c = SkyCoord([150.0, 200.0] * u.deg, [20.0, 10.0] * u.deg)
+    b = kpno.brightness(c, times)
+    df = b.to_dataframe(names=["a", "b"])
+    assert len(df) == 6 and list(df["target"][:3]) == ["a"] * 3
+    np.testing.assert_allclose(df["total_sb"].to_numpy().reshape(2, 3), b.total_sb)
+    np.testing.assert_allclose(df["moon_sb"].to_numpy().reshape(2, 3), b.components["moon"])
+    assert df["time_utc"][4] == times[1].isot

@@ -67,25 +67,30 @@ def format_demo(stars, times, b, model) -> str:
              f"RVs), 'total' adds airglow and light pollution. k_V = {model.extinction}, "
              f"dark zenith {model.site.dark_zenith_v} V.",
              "",
-             "hour (local)  " + " ".join(f"{h:>6}" for h in local),
-             "Sun alt      " + " ".join(f"{a:6.1f}" for a in b.sun_alt_deg),
-             "Moon alt     " + " ".join(f"{a:6.1f}" for a in b.moon_alt_deg),
-             "Moon lit %   " + " ".join(f"{100 * f:6.0f}" for f in b.moon_illumination),
+             "hour (local)  " + " ".join(f"{h:>5} " for h in local),
+             "Sun alt       " + " ".join(f"{a:5.1f} " for a in b.sun_alt_deg),
+             "Moon alt      " + " ".join(f"{a:5.1f} " for a in b.moon_alt_deg),
+             "Moon lit %    " + " ".join(f"{100 * f:5.0f} " for f in b.moon_illumination),
              ""]
 
-    def row(label, values, fmt="{:6.1f}"):
-        cells = ["     -" if not np.isfinite(v) else fmt.format(v) for v in values]
-        return f"  {label:<11}" + " ".join(cells)
+    def row(label, values, fmt="{:5.1f}", flags=None):
+        flags = flags if flags is not None else [" "] * len(values)
+        cells = ["    - " if not np.isfinite(v) else fmt.format(v) + f for v, f in zip(values, flags)]
+        return f"  {label:<12}" + " ".join(cells)
 
+    low = model.site.min_altitude_deg
     for i, (name, hd, _, _) in enumerate(stars):
         up = b.target_alt_deg[i] > 0
         lines.append(f"{name} ({hd})")
-        lines.append(row("alt", b.target_alt_deg[i]))
+        alt = b.target_alt_deg[i]
+        lines.append(row("alt", np.where(up, alt, np.nan),
+                         flags=["*" if a < low else " " for a in alt]))
         lines.append(row("moon sep", np.where(up, b.moon_sep_deg[i], np.nan)))
-        lines.append(row("solar sky", np.where(up, b.solar_sb[i], np.nan), "{:6.2f}"))
-        lines.append(row("total sky", np.where(up, b.total_sb[i], np.nan), "{:6.2f}"))
+        lines.append(row("solar sky", np.where(up, b.solar_sb[i], np.nan), "{:5.2f}"))
+        lines.append(row("total sky", np.where(up, b.total_sb[i], np.nan), "{:5.2f}"))
     lines.append("")
-    lines.append("'-': star below the horizon. Sky model: docs/sky.md.")
+    lines.append(f"'-': star below the horizon; '*': below the site's {low:g} deg altitude "
+                 "limit. Sky model: docs/sky.md.")
     return "\n".join(lines)
 
 

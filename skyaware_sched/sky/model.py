@@ -82,6 +82,30 @@ class SkyBrightness:
     def total_nl(self) -> np.ndarray:
         return sum(self.components_nl[k] for k in COMPONENTS)
 
+    def to_dataframe(self, names=None):
+        """Long-format :class:`pandas.DataFrame`, one row per (target, time).
+
+        ``names``: optional target names (length n_targets); otherwise target indices.
+        Columns: target, time_utc, geometry, ``total_sb``, ``solar_sb`` and ``<component>_sb``.
+        """
+        import pandas as pd
+
+        n, m = self.shape
+        target = np.repeat(np.arange(n) if names is None else np.asarray(names), m)
+        times = (np.tile(self.times.isot, n) if self.times is not None
+                 else np.tile(np.arange(m), n))
+        cols = {"target": target, "time_utc": times,
+                "target_alt_deg": self.target_alt_deg.ravel(), "airmass": self.airmass.ravel(),
+                "moon_sep_deg": self.moon_sep_deg.ravel(), "sun_sep_deg": self.sun_sep_deg.ravel(),
+                "sun_alt_deg": np.tile(self.sun_alt_deg, n),
+                "moon_alt_deg": np.tile(self.moon_alt_deg, n),
+                "moon_phase_angle_deg": np.tile(self.moon_phase_angle_deg, n),
+                "moon_illumination": np.tile(self.moon_illumination, n),
+                "total_sb": self.total_sb.ravel(), "solar_sb": self.solar_sb.ravel()}
+        for name in COMPONENTS:
+            cols[f"{name}_sb"] = np.asarray(self.components[name]).ravel()
+        return pd.DataFrame(cols)
+
 
 class SkyModel:
     """V-band sky brightness model for one site (see the module docstring).
