@@ -92,7 +92,7 @@ def test_kpno_dark_sky_toward_airmass_2_matches_massey_foltz():
     assert 20.85 < float(nl_to_sb(total)) < 21.15
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.floats(0.0, 89.9), st.floats(0.0, 89.9), st.floats(0.02, 0.21))
 def test_moonless_dark_sky_is_brighter_at_higher_airmass(z1, z2, k):
     lo, hi = sorted((z1, z2))
@@ -101,7 +101,7 @@ def test_moonless_dark_sky_is_brighter_at_higher_airmass(z1, z2, k):
     assert ks91_dark_sky_nl(1.0, hi, k) > ks91_dark_sky_nl(1.0, lo, k)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.floats(0.0, 75.0), st.floats(0.0, 75.0), st.sampled_from(site_ids()),
        st.floats(60.0, 180.0), st.floats(-90.0, 90.0))
 def test_full_moonless_sky_of_each_site_is_brighter_at_higher_airmass(z1, z2, sid, dlon, beta):

@@ -112,7 +112,7 @@ extinctions = st.floats(0.05, 0.3)
 phases = st.floats(0.0, 179.0)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(geometry(), phases, phases, extinctions)
 def test_fuller_moon_is_brighter(geo, a1, a2, k):
     z, zm, rho = geo
@@ -122,7 +122,7 @@ def test_fuller_moon_is_brighter(geo, a1, a2, k):
     assert ks91_moon_nl(lo, rho, zm, z, k) > ks91_moon_nl(hi, rho, zm, z, k)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.floats(0.0, 89.0), st.floats(0.0, 88.0), st.floats(0.0, 88.0), st.floats(0, 1),
        phases, extinctions)
 def test_higher_moon_is_brighter(z, zm1, zm2, frac, alpha, k):
@@ -137,7 +137,7 @@ def test_higher_moon_is_brighter(z, zm1, zm2, frac, alpha, k):
     assert ks91_moon_nl(alpha, rho, lo, z, k) > ks91_moon_nl(alpha, rho, hi, z, k)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(geometry(), st.floats(0, 1), st.floats(0, 1), phases, extinctions,
        st.sampled_from(["continuous", "ks91"]))
 def test_closer_moon_is_brighter_below_90_deg(geo, f1, f2, alpha, k, form):
@@ -159,7 +159,7 @@ def test_brightening_again_beyond_95_deg():
 
 
 # --- agreement with specsim where the conventions agree --------------------------------
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(geometry(), st.floats(0.0, 180.0), extinctions)
 def test_agrees_with_specsim(geo, alpha, k):
     from specsim.atmosphere import krisciunas_schaefer
