@@ -200,3 +200,13 @@ def test_to_dataframe(kpno):
     np.testing.assert_allclose(df["total_sb"].to_numpy().reshape(2, 3), b.total_sb)
     np.testing.assert_allclose(df["moon_sb"].to_numpy().reshape(2, 3), b.components["moon"])
     assert df["time_utc"][4] == times[1].isot
+
+
+def test_sky_cli_validity_notes():
+    from skyaware_sched.cli.sky import validity_notes
+    assert validity_notes(45.0, -30.0, 20.0, 1.4) == []
+    assert any("below the horizon" in n for n in validity_notes(-5.0, -30.0, 20.0, 38.0))
+    assert any("-5 deg" in n for n in validity_notes(45.0, -3.0, 20.0, 1.4))
+    assert any("daytime" in n for n in validity_notes(45.0, 10.0, 20.0, 1.4))
+    assert any("tapered" in n for n in validity_notes(45.0, -30.0, 0.5, 1.4))
+    assert any("X = 3" in n for n in validity_notes(10.0, -10.0, 20.0, 5.0))

@@ -109,7 +109,25 @@ def sky_report(site, time, ra_deg: float, dec_deg: float) -> dict:
         "total_sb_vmag_arcsec2": b.total_sb[0, 0],
         "extinction_v": model.extinction,
         "units": "surface brightness in V mag/arcsec^2 (null/inf = none); nL = nanoLamberts",
+        "notes": validity_notes(b.target_alt_deg[0, 0], sm.sun_alt_deg[0], sm.moon_alt_deg[0],
+                                b.airmass[0, 0]),
     }
+
+
+def validity_notes(target_alt, sun_alt, moon_alt, airmass) -> list[str]:
+    """Where the numbers leave the models' validity ranges (docs/sky.md)."""
+    notes = []
+    if target_alt <= 0:
+        notes.append("the target is below the horizon; the sky shown is the sky at the horizon")
+    if sun_alt > 0:
+        notes.append("daytime: the Sun is up; twilight is held at its sunset value (not a day-sky model)")
+    elif sun_alt > -5:
+        notes.append("Sun above -5 deg: twilight extrapolated beyond Patat et al. 2006's fitted range")
+    if abs(moon_alt) < 1:
+        notes.append("Moon within 1 deg of the horizon: moonlight is tapered (docs/sky.md)")
+    if sun_alt > -18 and airmass > 3:
+        notes.append("airmass > 3 in twilight: the twilight direction terms are held at X = 3")
+    return notes
 
 
 def _fmt_sb(value) -> str:
@@ -135,8 +153,8 @@ def format_report(r: dict) -> str:
                      f"{'yes' if c['solar_type'] else 'no'}")
     lines.append(f"{'solar-type total':<18} {_fmt_sb(r['solar_sb_vmag_arcsec2']):>13}")
     lines.append(f"{'total':<18} {_fmt_sb(r['total_sb_vmag_arcsec2']):>13}")
-    if t["alt_deg"] <= 0:
-        lines.append("note: the target is below the horizon; the sky shown is the sky at the horizon")
+    for note in r["notes"]:
+        lines.append(f"note: {note}")
     return "\n".join(lines)
 
 
