@@ -1,0 +1,507 @@
+"""Per-exposure contamination forecast for every (target, exposure start).
+
+For each target and each candidate start time of an exposure block (a visit of
+``exposures_per_visit`` back-to-back exposures) the forecast gives
+
+- observability over the whole block: altitude above the limit at its start and its end
+  (altitude is unimodal in time, so that bounds it over the block), airmass limit, the Sun
+  below ``sun_max_altitude_deg`` (nautical twilight by default) and a minimum Moon
+  separation (astroplan's Altitude/Airmass/AtNight/MoonSeparation constraints, evaluated on
+  the same geometry);
+- each solar-type sky component (moonlight, twilight, zodiacal light; :mod:`skyaware_sched.sky`)
+  and its velocity separation dv (:mod:`skyaware_sched.velocity`);
+- the contamination bias and sigma from the error table of the instrument and correction
+  method (:mod:`skyaware_sched.tables`), at the star's *effective* V (its catalogue V made
+  fainter by the extinction and fibre-injection losses of the slot's airmass and seeing
+  relative to the table's reference conditions, and by the transparency);
+- the star's photon-noise floor, and whether the contamination error is under the budget.
+
+Integration over the exposure
+-----------------------------
+The sky changes during a 20-minute exposure (twilight, moonrise, altitude). Everything is
+computed on a fine time grid (the slot step) and averaged over each block with a running
+sum: the bias is linear in the contaminating flux at small flux ratios, so the block's bias
+is the time average of the instantaneous biases; photon variances are linear in the
+accumulated flux, so they are time-averaged too.
+
+How components combine (DESIGN.md)
+----------------------------------
+Biases of the components, each at its own dv, add (linear at small flux ratios). The noise
+comes from the total sky in the fibre: one table lookup at the total solar-type brightness
+(at the dv of the brightest component) gives the variance components, and the non-solar sky
+(airglow, city light) adds its photon noise through ``nonsolar_sb`` (it adds no bias). So no
+noise term is counted twice. Exposures per visit: the bias does not average down, sigma
+does: ``visit_total_ms = |bias| + sigma / sqrt(n_exp)``. The budget applies per exposure
+(DESIGN.md) unless ``budget_applies_to="visit"``.
+
+Velocity uncertainty
+--------------------
+A catalogue RV uncertainty moves every component's dv together; the forecast takes the
+worst contamination error over the star's RV in [RV - err, RV, RV + err] (err from the
+target or ``velocity.DEFAULT_RV_ERR_KMS``). A target without RV gets the worst case over
+every dv in +/- ``UNKNOWN_RV_SPAN_KMS`` (the danger band is then certainly inside).
+
+Measured conditions
+-------------------
+``Conditions`` overrides the predictions: ``seeing_arcsec`` (zenith, V band; scaled by
+airmass^0.6), ``transparency`` (star flux fraction, 0-1], and ``sky_sb`` (a measured total V
+sky brightness, mag/arcsec^2). A measured sky replaces the model's total; the non-solar part
+keeps its model value and the solar-type components are scaled together so that the total
+matches (a measured sky fainter than the model's non-solar part leaves no solar light).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import astropy.units as u
+import numpy as np
+import pandas as pd
+from astropy.time import Time
+
+from .errors import InputError
+from .sites import load_site
+from .sky.model import SkyModel
+from .sky.units import nl_to_sb, sb_to_nl
+
+__all__ = ["ObservingLimits", "Conditions", "Forecast", "forecast_exposures",
+           "night_window", "night_slots", "SOLAR_COMPONENTS", "UNKNOWN_RV_SPAN_KMS"]
+
+#: solar-type sky components and the contaminant whose velocity their lines carry
+SOLAR_COMPONENTS = {"moon": "moon", "twilight": "sun", "zodiacal": "zodiacal"}
+#: dv span searched for the worst case when a target has no catalogue RV (km/s)
+UNKNOWN_RV_SPAN_KMS = 30.0
+#: a component fainter than this (V mag/arcsec^2) contributes nothing
+_ABSENT_SB = 30.0
+
+
+@dataclass(frozen=True)
+class ObservingLimits:
+    """Observability limits (astroplan's constraints, evaluated on the same geometry).
+
+    ``min_altitude_deg`` None -> the site's limit; ``max_airmass`` None -> no limit;
+    ``sun_max_altitude_deg`` -12 (nautical twilight) by default; ``min_moon_separation_deg``
+    10 deg: closer than that the KS91 model and scattered light in the telescope are not
+    trustworthy, whatever the contamination model says.
+    """
+
+    min_altitude_deg: float | None = None
+    max_airmass: float | None = None
+    sun_max_altitude_deg: float = -12.0
+    min_moon_separation_deg: float = 10.0
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """Measured conditions that override the predictions (see the module docstring)."""
+
+    seeing_arcsec: float | None = None
+    transparency: float = 1.0
+    sky_sb: object = None
+
+    def __post_init__(self):
+        if self.seeing_arcsec is not None and not (0.1 <= self.seeing_arcsec <= 10.0):
+            raise InputError(f"seeing must be 0.1-10 arcsec, got {self.seeing_arcsec}",
+                             field="seeing")
+        if not (0.0 < self.transparency <= 1.0):
+            raise InputError(f"transparency must be in (0, 1], got {self.transparency}",
+                             field="transparency")
+
+
+@dataclass
+class Forecast:
+    """Forecast arrays, each shaped (n_targets, n_slots) unless stated.
+
+    ``starts`` (Time, n_slots) are the block start times; ``block_s`` (n_targets,) the block
+    duration (exposure time x exposures per visit). Use :meth:`frame` for a tidy table.
+    """
+
+    targets: object
+    starts: Time
+    instrument: str
+    method: str
+    site_id: str
+    budget_ms: float
+    exptime_s: np.ndarray
+    exposures_per_visit: np.ndarray
+    block_s: np.ndarray
+    arrays: dict = field(default_factory=dict)
+    per_time: dict = field(default_factory=dict)
+
+    def __getattr__(self, name):
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        per_time = self.__dict__.get("per_time", {})
+        if name in per_time:
+            return per_time[name]
+        raise AttributeError(name)
+
+    @property
+    def shape(self):
+        return self.arrays["total_ms"].shape
+
+    def frame(self) -> pd.DataFrame:
+        """One row per (target, slot): a tidy pandas DataFrame."""
+        n_t, n_s = self.shape
+        names = np.asarray(self.targets.names) if hasattr(self.targets, "names") else \
+            np.array([f"target{i}" for i in range(n_t)])
+        df = pd.DataFrame({
+            "target": np.repeat(names, n_s),
+            "target_index": np.repeat(np.arange(n_t), n_s),
+            "slot": np.tile(np.arange(n_s), n_t),
+            "start_utc": np.tile(self.starts.utc.isot, n_t),
+            "exptime_s": np.repeat(self.exptime_s, n_s),
+            "n_exp": np.repeat(self.exposures_per_visit, n_s),
+        })
+        for key, arr in self.arrays.items():
+            df[key] = np.asarray(arr).reshape(-1)
+        for key, arr in self.per_time.items():
+            df[key] = np.tile(np.asarray(arr), n_t)
+        return df
+
+
+# ----------------------------------------------------------------------------- nights
+
+def night_window(night, site, *, sun_altitude_deg: float = -12.0, step_min: float = 1.0):
+    """(start, end) UTC Times of the night that begins on local date ``night`` at ``site``.
+
+    The night runs from the Sun setting below ``sun_altitude_deg`` in the evening of that
+    local date to it rising above it the next morning (found on a 1-minute grid from local
+    noon to local noon, then refined linearly).
+    """
+    from datetime import date, datetime, time as dtime
+
+    from .ephemeris import SunMoon
+
+    site = load_site(site)
+    if isinstance(night, str):
+        try:
+            night = date.fromisoformat(night.strip())
+        except ValueError:
+            raise InputError(f"cannot read night {night!r}: expected a local date such as "
+                             "2027-03-15", field="night") from None
+    noon = datetime.combine(night, dtime(12, 0), tzinfo=site.tz)
+    grid = Time(noon) + np.arange(0.0, 24 * 60 + step_min, step_min) * u.min
+    alt = SunMoon(grid, site.location).sun_alt_deg - sun_altitude_deg
+    dark = alt < 0
+    if not dark.any():
+        raise InputError(f"the Sun never goes below {sun_altitude_deg} deg at {site.id} on the "
+                         f"night of {night}", field="night")
+    i0 = int(np.argmax(dark))
+    i1 = len(dark) - 1 - int(np.argmax(dark[::-1]))
+
+    def cross(i, j):
+        f = alt[i] / (alt[i] - alt[j])
+        return grid[i] + f * (grid[j] - grid[i])
+
+    start = cross(i0 - 1, i0) if i0 > 0 else grid[0]
+    end = cross(i1, i1 + 1) if i1 + 1 < len(grid) else grid[-1]
+    return start, end
+
+
+def night_slots(night, site, *, step=1 * u.min, sun_altitude_deg: float = -12.0) -> Time:
+    """Candidate exposure start times covering the night (a uniform grid of ``step``)."""
+    start, end = night_window(night, site, sun_altitude_deg=sun_altitude_deg)
+    step_s = u.Quantity(step, u.s).value
+    n = int(np.floor((end - start).to_value(u.s) / step_s)) + 1
+    return start + np.arange(n) * step_s * u.s
+
+
+# ----------------------------------------------------------------------------- helpers
+
+@lru_cache(maxsize=64)
+def _injection(instrument_id: str, seeing_fwhm_arcsec: float) -> float:
+    """Fraction of a star's light entering the science fibre for a seeing FWHM (V band)."""
+    from .instruments import load_instrument
+    from .simulate import photometry as phot
+
+    inst = load_instrument(instrument_id)
+    fibre = phot.FibreShape(inst.fibre_shape, inst.fibre_size_arcsec, inst.fibre_size_definition)
+    fwhm = float(phot.seeing_fwhm(5500.0, seeing_fwhm_arcsec))
+    return float(fibre.injection(phot.make_psf(inst.psf_model, fwhm)))
+
+
+def _injection_array(instrument_id: str, seeing: np.ndarray) -> np.ndarray:
+    """Injection for an array of seeing FWHMs, interpolated on a 0.02 arcsec grid."""
+    lo, hi = max(0.1, float(np.nanmin(seeing)) - 0.02), float(np.nanmax(seeing)) + 0.02
+    grid = np.round(np.arange(np.floor(lo * 50) / 50, hi + 0.02, 0.02), 2)
+    vals = np.array([_injection(instrument_id, float(g)) for g in grid])
+    return np.interp(seeing, grid, vals)
+
+
+def reference_conditions(table, instrument) -> tuple[float, float]:
+    """(airmass, zenith seeing in arcsec) at which ``table`` was computed."""
+    meta = table.metadata
+    sim = meta.get("simulator", {}) if isinstance(meta.get("simulator"), dict) else {}
+    airmass = meta.get("airmass", sim.get("airmass", 1.0))
+    seeing = meta.get("seeing_arcsec", sim.get("seeing_arcsec",
+                                               getattr(instrument, "reference_seeing_arcsec", 0.8)))
+    return float(airmass), float(seeing)
+
+
+def _window_mean(values: np.ndarray, windows: np.ndarray, n_slots: int) -> np.ndarray:
+    """Mean of ``values`` (n_t, n_grid) over [s, s + w_i) for each slot s: (n_t, n_slots)."""
+    cs = np.zeros((values.shape[0], values.shape[1] + 1))
+    np.cumsum(values, axis=1, out=cs[:, 1:])
+    s = np.arange(n_slots)[None, :]
+    w = windows[:, None]
+    rows = np.arange(values.shape[0])[:, None]
+    return (cs[rows, s + w] - cs[rows, s]) / w
+
+
+def _as_starts(starts) -> Time:
+    from .ephemeris import as_time_array
+
+    t = as_time_array(starts)
+    if len(t) > 1:
+        d = np.diff(t.jd)
+        if np.any(d <= 0):
+            raise InputError("exposure start times must increase", field="starts")
+        if not np.allclose(d, d[0], rtol=1e-6, atol=1e-9):
+            raise InputError("exposure start times must be a uniform grid (use night_slots)",
+                             field="starts")
+    return t
+
+
+# ----------------------------------------------------------------------------- forecast
+
+def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr",
+                       method: str = "none", budget=10 * u.cm / u.s, exptime_s=None,
+                       exposures_per_visit=1, limits: ObservingLimits | None = None,
+                       conditions: Conditions | None = None,
+                       catalogue_zero_point: str = "absolute",
+                       budget_applies_to: str = "exposure", table=None) -> Forecast:
+    """Contamination forecast for every (target, block start); see the module docstring.
+
+    Parameters
+    ----------
+    targets : TargetList (with V, RV and exposure times)
+    starts : Time (1-D uniform grid, UTC) of block starts, e.g. :func:`night_slots`
+    site : site id / path / Site; default the instrument's site
+    instrument, method : instrument id and correction method (an error table must exist)
+    budget : Quantity (velocity), contamination budget
+    exptime_s : override of the per-target exposure times (s), scalar or (n_targets,)
+    exposures_per_visit : int or (n_targets,) array
+    table : an ErrorTable to use instead of the packaged one (tests, user tables)
+    """
+    from . import velocity as vel
+    from .instruments import load_instrument
+    from .tables import load_table
+
+    inst = load_instrument(instrument)
+    if method not in inst.supported_methods:
+        raise InputError(f"instrument {inst.id} does not support method {method!r} "
+                         f"(supported: {', '.join(inst.supported_methods)})", field="method")
+    site = load_site(site if site is not None else inst.site)
+    limits = limits or ObservingLimits()
+    conditions = conditions or Conditions()
+    if budget_applies_to not in ("exposure", "visit"):
+        raise InputError("budget_applies_to must be 'exposure' or 'visit'",
+                         field="budget_applies_to")
+    budget_ms = float(u.Quantity(budget, u.m / u.s).value)
+    if not budget_ms > 0:
+        raise InputError(f"budget must be > 0, got {budget_ms} m/s", field="budget")
+    table = table if table is not None else load_table(inst.id, method)
+
+    starts = _as_starts(starts)
+    n_t, n_slots = len(targets), len(starts)
+    step_s = float((starts[1] - starts[0]).to_value(u.s)) if n_slots > 1 else 60.0
+
+    # exposure blocks -------------------------------------------------------------------
+    texp = np.broadcast_to(np.asarray(exptime_s if exptime_s is not None else
+                                      getattr(targets, "exptime_s", np.nan), dtype=float),
+                           (n_t,)).copy()
+    texp[~np.isfinite(texp)] = inst.exptime_s
+    if np.any(texp <= 0):
+        raise InputError("exposure times must be > 0 s", field="exptime_s")
+    nexp = np.broadcast_to(np.asarray(exposures_per_visit, dtype=int), (n_t,)).copy()
+    if np.any(nexp < 1):
+        raise InputError("exposures per visit must be >= 1", field="exposures_per_visit")
+    block_s = texp * nexp
+    windows = np.maximum(1, np.round(block_s / step_s).astype(int))
+    forecast = Forecast(targets=targets, starts=starts, instrument=inst.id, method=method,
+                        site_id=site.id, budget_ms=budget_ms, exptime_s=texp,
+                        exposures_per_visit=nexp, block_s=block_s)
+    if n_t == 0 or n_slots == 0:
+        forecast.arrays = {k: np.zeros((n_t, n_slots)) for k in
+                           ("bias_ms", "sigma_ms", "total_ms", "visit_total_ms", "floor_ms")}
+        forecast.arrays.update({k: np.zeros((n_t, n_slots), bool)
+                                for k in ("observable", "under_budget", "feasible", "unsafe")})
+        return forecast
+    n_grid = n_slots + int(windows.max())
+    grid = starts[0] + np.arange(n_grid) * step_s * u.s
+
+    # geometry and sky, once on the grid ------------------------------------------------
+    model = SkyModel(site)
+    sunmoon = model.sun_moon(grid)
+    sky = model.brightness(targets, sunmoon=sunmoon)
+    comp_nl = {c: np.array(sky.components_nl[c], dtype=float) for c in sky.components_nl}
+    solar_names = [c for c in SOLAR_COMPONENTS if c in comp_nl]
+    nonsolar_nl = sum(comp_nl[c] for c in comp_nl if not sky.is_solar[c])
+    if conditions.sky_sb is not None:
+        measured_nl = np.broadcast_to(sb_to_nl(np.asarray(conditions.sky_sb, dtype=float)),
+                                      (n_t, n_grid)) if np.ndim(conditions.sky_sb) < 2 else \
+            _extend(sb_to_nl(np.asarray(conditions.sky_sb, dtype=float)), n_grid)
+        solar_model = sum(comp_nl[c] for c in solar_names)
+        solar_meas = np.maximum(measured_nl - nonsolar_nl, 0.0)
+        scale = np.divide(solar_meas, solar_model, out=np.zeros_like(solar_model),
+                          where=solar_model > 0)
+        for c in solar_names:
+            comp_nl[c] = comp_nl[c] * scale
+        # measured solar light where the model has none: count it as moonlight if the
+        # Moon is up, twilight if the Sun is above -18 deg, else zodiacal light
+        orphan = np.where(solar_model > 0, 0.0, solar_meas)
+        if orphan.any():
+            who = np.where(sunmoon.moon_alt_deg > 0, "moon",
+                           np.where(sunmoon.sun_alt_deg > -18, "twilight", "zodiacal"))
+            for c in solar_names:
+                comp_nl[c] = comp_nl[c] + orphan * (who[None, :] == c)
+
+    # velocities ------------------------------------------------------------------------
+    shifts = vel.solar_shifts_for(catalogue_zero_point)
+    v_star = vel.star_observed_velocity(targets, grid, site.location).to_value(u.km / u.s)
+    v_c = {}
+    for c in solar_names:
+        src = SOLAR_COMPONENTS[c]
+        kwargs = {"targets": targets} if src == "zodiacal" else {}
+        v = vel.contaminant_velocity(grid, site.location, src, shifts, **kwargs)
+        v = v.to_value(u.km / u.s)
+        v_c[c] = np.broadcast_to(v if v.ndim == 2 else v[None, :], (n_t, n_grid))
+    rv_known = np.asarray(getattr(targets, "rv_known", np.isfinite(v_star[:, 0])), bool)
+    rv_err = np.asarray(getattr(targets, "rv_err_kms", np.full(n_t, np.nan)), float)
+    rv_err = np.where(np.isfinite(rv_err), rv_err, vel.DEFAULT_RV_ERR_KMS)
+
+    # effective V -----------------------------------------------------------------------
+    airmass_ref, seeing_ref = reference_conditions(table, inst)
+    seeing0 = conditions.seeing_arcsec if conditions.seeing_arcsec is not None else \
+        site.seeing_arcsec
+    airmass = np.array(sky.airmass, dtype=float)
+    airmass_c = np.clip(airmass, 1.0, 40.0)
+    # seeing FWHM grows as airmass^0.6; beyond airmass 3 nothing is observable, so the
+    # injection there is not needed (clipping keeps the injection grid small)
+    seeing = seeing0 * np.minimum(airmass_c, 3.0) ** 0.6
+    inj = _injection_array(inst.id, seeing.ravel()).reshape(seeing.shape)
+    inj_ref = _injection(inst.id, round(seeing_ref * airmass_ref ** 0.6, 2))
+    vmag = np.asarray(targets.vmag, dtype=float)[:, None]
+    v_eff = (vmag + site.extinction_v * (airmass_c - airmass_ref)
+             - 2.5 * np.log10(inj / inj_ref) - 2.5 * np.log10(conditions.transparency))
+
+    # table lookups on the grid ---------------------------------------------------------
+    comp_sb = {c: nl_to_sb(comp_nl[c]) for c in solar_names}
+    solar_nl = sum(comp_nl[c] for c in solar_names)
+    solar_sb = nl_to_sb(solar_nl)
+    nonsolar_sb = nl_to_sb(np.maximum(nonsolar_nl, 1e-30))
+    brightest = np.argmax(np.stack([comp_nl[c] for c in solar_names]), axis=0)
+    dv_nominal = {c: v_c[c] - v_star for c in solar_names}
+
+    def lookups(offset_kms):
+        """Per-grid-point bias and variance for a star RV offset (km/s, (n_t, 1) or scalar)."""
+        bias = np.zeros((n_t, n_grid))
+        unsafe = np.zeros((n_t, n_grid), bool)
+        for c in solar_names:
+            present = comp_sb[c] < _ABSENT_SB
+            if not present.any():
+                continue
+            dv = np.where(np.isfinite(dv_nominal[c]), dv_nominal[c], 0.0) - offset_kms
+            res = table.lookup(v_eff, np.where(present, comp_sb[c], 25.0), dv,
+                               texp[:, None])
+            bias += np.where(present, res.bias_ms, 0.0)
+            unsafe |= present & ((res.flags & 32) > 0)
+        dv_b = np.choose(brightest, [np.where(np.isfinite(dv_nominal[c]), dv_nominal[c], 0.0)
+                                     for c in solar_names]) - offset_kms
+        any_solar = solar_sb < _ABSENT_SB
+        res = table.lookup(v_eff, np.where(any_solar, solar_sb, _ABSENT_SB), dv_b,
+                           texp[:, None], nonsolar_sb=nonsolar_sb)
+        var = np.asarray(res.sigma_ms, float) ** 2
+        unsafe |= any_solar & ((res.flags & 32) > 0)
+        return bias, var, unsafe, np.asarray(res.floor_ms, float)
+
+    # RV offsets searched for the worst case: known RV -> {-err, 0, +err}; unknown RV ->
+    # the star's velocity anywhere within +/- UNKNOWN_RV_SPAN_KMS of the brightest
+    # contaminant (dv_nominal is NaN-filled with 0 for those, i.e. v_star := v_c).
+    offsets = [np.where(rv_known, k * rv_err, np.nan)[:, None] for k in (-1.0, 0.0, 1.0)]
+    if not rv_known.all():
+        span = np.arange(-UNKNOWN_RV_SPAN_KMS, UNKNOWN_RV_SPAN_KMS + 1e-9, 0.5)
+        offsets += [np.where(rv_known, 0.0, d)[:, None] for d in span]
+        for c in solar_names:  # unknown RV: put the star on the contaminant's velocity
+            dv_nominal[c] = np.where(rv_known[:, None], dv_nominal[c], v_c[c] - v_c[solar_names[0]])
+
+    best = None
+    for off in offsets:
+        off = np.where(np.isfinite(off), off, 0.0)
+        bias_g, var_g, unsafe_g, floor_g = lookups(off)
+        bias = _window_mean(bias_g, windows, n_slots)
+        sigma = np.sqrt(np.maximum(_window_mean(var_g, windows, n_slots), 0.0))
+        total = np.abs(bias) + sigma
+        if best is None:
+            best = {"bias_ms": bias, "sigma_ms": sigma, "total_ms": total,
+                    "unsafe": _window_mean(unsafe_g.astype(float), windows, n_slots) > 0,
+                    "floor_ms": np.sqrt(_window_mean(floor_g ** 2, windows, n_slots))}
+            continue
+        worse = total > best["total_ms"]
+        for key, val in (("bias_ms", bias), ("sigma_ms", sigma), ("total_ms", total)):
+            best[key] = np.where(worse, val, best[key])
+        best["unsafe"] |= _window_mean(unsafe_g.astype(float), windows, n_slots) > 0
+
+    # observability over the block ------------------------------------------------------
+    s = np.arange(n_slots)
+    end = s[None, :] + windows[:, None]
+    rows = np.arange(n_t)[:, None]
+    alt = np.asarray(sky.target_alt_deg, dtype=float)
+    alt_start, alt_end = alt[:, :n_slots], alt[rows, end]
+    min_alt = limits.min_altitude_deg if limits.min_altitude_deg is not None else \
+        site.min_altitude_deg
+    sun_alt = np.asarray(sunmoon.sun_alt_deg, dtype=float)
+    sun_ok = (sun_alt[None, :n_slots] <= limits.sun_max_altitude_deg) & \
+        (sun_alt[end] <= limits.sun_max_altitude_deg)
+    moon_sep = np.asarray(sky.moon_sep_deg, dtype=float)
+    moon_up = np.asarray(sunmoon.moon_alt_deg, dtype=float) > -0.5
+    sep_ok = ((moon_sep[:, :n_slots] >= limits.min_moon_separation_deg) | ~moon_up[None, :n_slots]) \
+        & ((moon_sep[rows, end] >= limits.min_moon_separation_deg) | ~moon_up[end])
+    mid = np.minimum(s[None, :] + windows[:, None] // 2, n_grid - 1)
+    airmass_mid = airmass[rows, mid]
+    observable = (alt_start >= min_alt) & (alt_end >= min_alt) & sun_ok & sep_ok
+    if limits.max_airmass is not None:
+        observable &= (airmass[:, :n_slots] <= limits.max_airmass) & \
+            (airmass[rows, end] <= limits.max_airmass)
+
+    visit_total = np.abs(best["bias_ms"]) + best["sigma_ms"] / np.sqrt(nexp)[:, None]
+    judged = best["total_ms"] if budget_applies_to == "exposure" else visit_total
+    under = (judged <= budget_ms) & ~best["unsafe"] & np.isfinite(judged)
+
+    def block_mean_sb(nl):
+        return nl_to_sb(_window_mean(nl, windows, n_slots))
+
+    arrays = {
+        "altitude_deg": alt_start, "altitude_end_deg": alt_end, "airmass": airmass_mid,
+        "moon_sep_deg": moon_sep[:, :n_slots], "vmag_eff": v_eff[rows, mid],
+        "sky_total_sb": block_mean_sb(solar_nl + nonsolar_nl),
+        "sky_solar_sb": block_mean_sb(solar_nl),
+    }
+    for c in solar_names:
+        arrays[f"sky_{c}_sb"] = block_mean_sb(comp_nl[c])
+        arrays[f"dv_{c}_kms"] = dv_nominal[c][rows, mid] if rv_known.all() else \
+            np.where(rv_known[:, None], dv_nominal[c][rows, mid], np.nan)
+    dv_b = np.choose(brightest[rows, mid], [arrays[f"dv_{c}_kms"] for c in solar_names])
+    arrays["dv_kms"] = np.where(solar_nl[rows, mid] > sb_to_nl(_ABSENT_SB), dv_b, np.nan)
+    arrays.update(best)
+    arrays["visit_total_ms"] = visit_total
+    arrays["observable"] = observable
+    arrays["under_budget"] = under
+    arrays["feasible"] = observable & under
+    forecast.arrays = arrays
+    forecast.per_time = {
+        "sun_alt_deg": sun_alt[:n_slots],
+        "moon_alt_deg": np.asarray(sunmoon.moon_alt_deg, dtype=float)[:n_slots],
+        "moon_illumination": np.asarray(sunmoon.moon_illumination, dtype=float)[:n_slots],
+    }
+    return forecast
+
+
+def _extend(arr: np.ndarray, n_grid: int) -> np.ndarray:
+    """Pad a (n_t, n_slots) array along time to the grid length with its last column."""
+    if arr.shape[1] >= n_grid:
+        return arr[:, :n_grid]
+    pad = np.repeat(arr[:, -1:], n_grid - arr.shape[1], axis=1)
+    return np.concatenate([arr, pad], axis=1)

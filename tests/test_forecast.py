@@ -1,0 +1,176 @@
+"""Forecast per (target, block start): observability vs astroplan, physics of the combination.
+
+The contamination table here is the ANALYTIC peak-pulling test table of test_tables.py
+(bias = f dv exp(-dv^2 / 4 s^2), linear in the sky/star flux ratio), so the expectations
+below follow from that law, independently of the simulator.
+"""
+from __future__ import annotations
+
+import astropy.units as u
+import numpy as np
+import pytest
+from astroplan import (AltitudeConstraint, AtNightConstraint, FixedTarget,
+                       MoonSeparationConstraint)
+
+from skyaware_sched import InputError
+from skyaware_sched.forecast import Conditions, forecast_exposures, night_slots, night_window
+from skyaware_sched.sites import load_site
+from skyaware_sched.sky.units import nl_to_sb, sb_to_nl
+from skyaware_sched.tables import ErrorTable
+from skyaware_sched.targets import demo_targets, read_targets
+from test_tables import make_analytic
+
+NIGHT = "2027-03-20"  # waxing gibbous Moon (full on 2027-03-22), up most of the night
+STEP = 10 * u.min
+
+
+@pytest.fixture(scope="module")
+def table():
+    arrays, meta = make_analytic()
+    return ErrorTable(arrays, meta)
+
+
+@pytest.fixture(scope="module")
+def targets():
+    demo = demo_targets()
+    ra_h = demo.coords.ra.hour
+    return demo[np.flatnonzero((ra_h > 6) & (ra_h < 16))[:10]]  # up in March
+
+
+@pytest.fixture(scope="module")
+def slots():
+    return night_slots(NIGHT, "kpno", step=STEP)
+
+
+@pytest.fixture(scope="module")
+def fc(targets, slots, table):
+    return forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0)
+
+
+def test_night_window_is_nautical_night():
+    start, end = night_window("2027-03-15", "kpno")
+    hours = (end - start).to_value(u.h)
+    assert 9.5 < hours < 11.0  # March at 32 N: ~10.3 h between nautical twilights
+    # local evening (MST = UTC-7): nautical dusk ~19:25
+    assert start.isot.startswith("2027-03-16T02:")
+
+
+def test_observability_matches_astroplan(fc, targets, slots):
+    site = load_site("kpno")
+    observer = site.observer()
+    fixed = [FixedTarget(coord=c, name=n) for c, n in zip(targets.coords, targets.names)]
+    constraints = [AltitudeConstraint(min=site.min_altitude_deg * u.deg),
+                   AtNightConstraint(max_solar_altitude=-12 * u.deg),
+                   MoonSeparationConstraint(min=10 * u.deg)]
+
+    def ok(times):
+        grid = np.ones((len(fixed), len(times)), bool)
+        for c in constraints:
+            grid &= c(observer, fixed, times=times, grid_times_targets=True)
+        return grid
+
+    expected = ok(slots) & ok(slots + 600 * u.s)
+    agree = np.mean(expected == fc.observable)
+    assert agree > 0.99, agree
+    assert fc.observable.any() and not fc.observable.all()
+
+
+def test_components_add_and_total_definition(fc):
+    total = np.abs(fc.bias_ms) + fc.sigma_ms
+    np.testing.assert_allclose(fc.total_ms, total, rtol=1e-6)
+    # the solar sky is the flux sum of its components
+    solar = sum(sb_to_nl(getattr(fc, f"sky_{c}_sb")) for c in ("moon", "twilight", "zodiacal"))
+    np.testing.assert_allclose(sb_to_nl(fc.sky_solar_sb), solar, rtol=1e-6)
+    assert np.all(fc.sky_total_sb <= fc.sky_solar_sb + 1e-9)
+
+
+def test_bias_follows_moon_dv_sign(fc):
+    moon = sb_to_nl(fc.sky_moon_sb)
+    rest = sb_to_nl(fc.sky_twilight_sb) + sb_to_nl(fc.sky_zodiacal_sb)
+    dv = fc.dv_moon_kms
+    sel = fc.observable & (moon > 50 * rest) & (np.abs(dv) > 0.5) & (np.abs(dv) < 10)
+    assert sel.sum() > 20
+    assert np.all(np.sign(fc.bias_ms[sel]) == np.sign(dv[sel]))
+
+
+def test_block_bias_is_time_average(targets, slots, table):
+    """A 30-min block's bias is the mean of the 10-min blocks inside it (linearity)."""
+    short = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0)
+    long = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=1800.0)
+    n = len(slots) - 2
+    mean3 = (short.bias_ms[:, :n] + short.bias_ms[:, 1:n + 1] + short.bias_ms[:, 2:n + 2]) / 3
+    np.testing.assert_allclose(long.bias_ms[:, :n], mean3, rtol=2e-3, atol=1e-7)
+    # variances are time-averaged and scale as 1/t (sky photons) to 1/t^2 (read noise)
+    var3 = (short.sigma_ms[:, :n] ** 2 + short.sigma_ms[:, 1:n + 1] ** 2
+            + short.sigma_ms[:, 2:n + 2] ** 2) / 3
+    assert np.all(long.sigma_ms[:, :n] <= np.sqrt(var3 / 3) * 1.001)
+    assert np.all(long.sigma_ms[:, :n] >= np.sqrt(var3 / 9) * 0.999)
+
+
+def test_visit_sigma_averages_down_bias_does_not(targets, slots, table):
+    one = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=300.0,
+                             exposures_per_visit=2)
+    np.testing.assert_allclose(one.visit_total_ms,
+                               np.abs(one.bias_ms) + one.sigma_ms / np.sqrt(2), rtol=1e-6)
+
+
+def test_measured_sky_scales_bias_linearly(targets, slots, table):
+    base = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0)
+    solar = sb_to_nl(base.sky_solar_sb)
+    nonsolar = sb_to_nl(base.sky_total_sb) - solar
+    measured = nl_to_sb(2.0 * solar + nonsolar)  # the solar part twice the prediction
+    meas = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0,
+                              conditions=Conditions(sky_sb=measured))
+    sel = base.observable & (np.abs(base.bias_ms) > 1e-4)
+    ratio = meas.bias_ms[sel] / base.bias_ms[sel]
+    # block = one slot apart from the slot padding: ratio 2 up to the intra-block variation
+    assert np.median(ratio) == pytest.approx(2.0, rel=0.02)
+
+
+def test_effective_v_tracks_airmass_and_transparency(targets, slots, table):
+    site = load_site("kpno")
+    base = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0)
+    cloudy = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0,
+                                conditions=Conditions(transparency=0.5))
+    np.testing.assert_allclose(cloudy.vmag_eff - base.vmag_eff, -2.5 * np.log10(0.5), rtol=1e-9)
+    # extinction: dV/dX >= k (seeing also worsens with airmass)
+    sel = base.observable
+    dv_dx = np.polyfit(base.airmass[sel] - 1.0,
+                       base.vmag_eff[sel] - np.asarray(targets.vmag)[:, None].repeat(
+                           len(slots), 1)[sel], 1)[0]
+    assert dv_dx >= site.extinction_v
+    # fainter star, same sky -> larger contamination
+    assert np.nanmedian(np.abs(cloudy.bias_ms[sel]) / np.abs(base.bias_ms[sel])) == \
+        pytest.approx(2.0, rel=0.05)
+
+
+def test_unknown_rv_is_the_worst_case(tmp_path, targets, slots, table):
+    cols = targets.table[["name", "ra", "dec", "vmag", "pmra", "pmdec", "parallax", "epoch"]]
+    path = tmp_path / "no_rv.csv"
+    cols.to_csv(path, index=False)
+    no_rv = read_targets(path)
+    assert not no_rv.rv_known.any()
+    known = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0)
+    unknown = forecast_exposures(no_rv, slots, "kpno", table=table, exptime_s=600.0)
+    assert np.all(unknown.total_ms >= known.total_ms * (1 - 1e-4) - 1e-7)
+    assert np.all(np.isnan(unknown.dv_moon_kms))
+
+
+def test_empty_and_bad_input(targets, slots, table):
+    empty = forecast_exposures(targets[[]], slots, "kpno", table=table)
+    assert empty.total_ms.shape == (0, len(slots))
+    with pytest.raises(InputError, match="budget"):
+        forecast_exposures(targets, slots, "kpno", table=table, budget=0 * u.m / u.s)
+    with pytest.raises(InputError, match="method"):
+        forecast_exposures(targets, slots, "kpno", method="sorcery", table=table)
+    with pytest.raises(InputError, match="night"):
+        night_window("15/03/2027", "kpno")
+
+
+def test_frame_is_tidy(fc, targets, slots):
+    df = fc.frame()
+    assert len(df) == len(targets) * len(slots)
+    for col in ("target", "start_utc", "altitude_deg", "airmass", "moon_sep_deg",
+                "sky_solar_sb", "dv_kms", "bias_ms", "sigma_ms", "total_ms", "floor_ms",
+                "observable", "under_budget", "feasible", "sun_alt_deg"):
+        assert col in df.columns
