@@ -70,11 +70,8 @@ def test_box_ccf_matches_iccf_drs_implementation():
     wave = _wave(log_uniform=False, n_orders=1, n_pix=3000, start=5000.0)
     spec = _spectrum(wave)
     rv = np.arange(-10, 10.01, 0.5)
-    # the DRS uses the classical Doppler factor 1 + v/c: evaluate ours at the relativistic
-    # velocities with the same factor, so that the line positions are identical
-    d2 = (1 + rv / C_KMS) ** 2
-    rv_rel = C_KMS * (d2 - 1) / (d2 + 1)
-    op = CCFOperator(wave, velocities_kms=rv_rel, weight_power=2.0, mask_width_kms=0.5)
+    # both use the classical Doppler factor 1 + v/c
+    op = CCFOperator(wave, velocities_kms=rv, weight_power=2.0, mask_width_kms=0.5)
     ours = op(spec)
     dll = np.gradient(wave[0])
     mask = np.zeros(MASK.wave_air.size, dtype=[("lambda", float), ("contrast", float)])
@@ -158,8 +155,9 @@ def test_noiseless_injection_recovery(rv_kms):
     errors = {}
     for scheme in ("box", "interpolated"):
         op0 = CCFOperator(wave, scheme=scheme)
-        op1 = CCFOperator(wave, scheme=scheme, center_kms=rv_kms,
-                          velocities_kms=op0.velocities_kms + rv_kms)
+        # grid moved with the star: D(v') = D(v) D(rv), D = 1 + v/c
+        moved = op0.velocities_kms + rv_kms + op0.velocities_kms * rv_kms / C_KMS
+        op1 = CCFOperator(wave, scheme=scheme, center_kms=rv_kms, velocities_kms=moved)
         f0 = fit_gaussian(op0.velocities_kms, op0(s0))
         f1 = fit_gaussian(op1.velocities_kms, op1(s1), center_kms=rv_kms)
         errors[scheme] = abs(f1.rv_kms - f0.rv_kms - rv_kms) * 1e5  # cm/s

@@ -45,12 +45,11 @@ FIT_HALF_WIDTH_KMS = 20.0
 
 
 def doppler_factor(v_kms):
-    """Relativistic Doppler factor sqrt((1+b)/(1-b)) for a radial velocity v (km/s).
-
-    The forward model shifts spectra with the same factor, so that injection/recovery tests
-    are exact (the classical 1 + v/c differs by ~v^2/2c^2, 0.17 cm/s at 1 km/s)."""
-    beta = np.asarray(v_kms, dtype=float) / C_KMS
-    return np.sqrt((1.0 + beta) / (1.0 - beta))
+    """Doppler factor 1 + v/c for a radial velocity v (km/s): the classical convention of
+    RV work (z = v/c), used by the ESPRESSO/HARPS DRS and by the forward model
+    (detector.BinnedSpectrumOperator), so that injected and measured shifts agree exactly
+    (the relativistic factor would differ by ~v^2/2c^2, 0.17 cm/s at 1 km/s)."""
+    return 1.0 + np.asarray(v_kms, dtype=float) / C_KMS
 
 
 @dataclass(frozen=True)
@@ -309,7 +308,7 @@ def fit_window(velocities_kms, center_kms: float = 0.0,
                half_width_kms: float = FIT_HALF_WIDTH_KMS) -> np.ndarray:
     """Boolean mask of CCF points within +/- half_width of the expected peak (km/s)."""
     v = np.asarray(velocities_kms, dtype=float)
-    return np.abs(v - center_kms) <= half_width_kms + 1e-9
+    return np.abs(v - center_kms) <= half_width_kms + 1e-3  # 1 m/s slack for moved grids
 
 
 def gaussian_model(v, params):
