@@ -46,9 +46,10 @@ def main(argv=None):
     print(f"velocity benchmark, {grid}, site kpno, demo stars repeated")
     t_bc, bc = timed(V.barycentric_correction, targets, times, loc)
     print(f"barycentric_correction (vectorised):           {t_bc:7.2f} s  shape {bc.shape}")
+    t_dvs = {}
     for source in ("moon", "sun", "zodiacal"):
-        t_dv, dv = timed(V.velocity_separation, targets, times, loc, source)
-        print(f"velocity_separation {source:<9} (vectorised):    {t_dv:7.2f} s")
+        t_dvs[source], dv = timed(V.velocity_separation, targets, times, loc, source)
+        print(f"velocity_separation {source:<9} (vectorised):    {t_dvs[source]:7.2f} s")
     t_rg, _ = timed(V.velocity_separation_range, targets, times, loc, "moon")
     print(f"velocity_separation_range moon (vectorised):   {t_rg:7.2f} s")
 
@@ -57,14 +58,23 @@ def main(argv=None):
     for i in range(n_sub):
         V.barycentric_correction(targets[i], times, loc)
     per_target = (_time.perf_counter() - t0) / n_sub * args.targets
-    print(f"per-target loop (each call vectorised over times), timed on {n_sub} targets, "
+    print(f"barycentric_correction per-target loop (each call vectorised over times), "
+          f"timed on {n_sub} targets, "
           f"scaled x{args.targets / n_sub:g}: {per_target:7.1f} s -> ratio "
           f"{per_target / t_bc:6.1f}x")
     t0 = _time.perf_counter()
     for i in range(n_sub):
+        V.velocity_separation(targets[i], times, loc, "moon")
+    per_target_dv = (_time.perf_counter() - t0) / n_sub * args.targets
+    print(f"velocity_separation moon per-target loop, timed on {n_sub} targets, scaled "
+          f"x{args.targets / n_sub:g}: {per_target_dv:7.1f} s -> ratio "
+          f"{per_target_dv / t_dvs['moon']:6.1f}x")
+    t0 = _time.perf_counter()
+    for i in range(n_sub):
         V.barycentric_correction(targets[i], times[i], loc)
     scalar = (_time.perf_counter() - t0) / n_sub * args.targets * args.times
-    print(f"scalar loop (one call per target-time), timed on {n_sub} pairs, scaled "
+    print(f"barycentric_correction scalar loop (one call per target-time), timed on "
+          f"{n_sub} pairs, scaled "
           f"x{args.targets * args.times / n_sub:g}: {scalar:9.0f} s -> ratio "
           f"{scalar / t_bc:8.0f}x")
 

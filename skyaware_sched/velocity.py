@@ -391,13 +391,20 @@ def _zodiacal_table():
     return dlon, beta, mean, mean_sq
 
 
-def _interp2(dlon_grid, beta_grid, table, dlon_abs, beta_abs):
-    from scipy.interpolate import RegularGridInterpolator
-
-    f = RegularGridInterpolator((dlon_grid, beta_grid), table, bounds_error=False,
-                                fill_value=None)
-    pts = np.stack([np.clip(dlon_abs, 0, 180).ravel(), np.clip(beta_abs, 0, 90).ravel()], -1)
-    return f(pts).reshape(dlon_abs.shape)
+def _interp2(dlon_grid, beta_grid, tables, dlon_abs, beta_abs):
+    """Bilinear interpolation of several tables on the uniform (dlon, beta) grid."""
+    step_l = dlon_grid[1] - dlon_grid[0]
+    step_b = beta_grid[1] - beta_grid[0]
+    x = np.clip(dlon_abs, dlon_grid[0], dlon_grid[-1]) / step_l
+    y = np.clip(beta_abs, beta_grid[0], beta_grid[-1]) / step_b
+    i = np.minimum(x.astype(np.intp), dlon_grid.size - 2)
+    j = np.minimum(y.astype(np.intp), beta_grid.size - 2)
+    fx, fy = x - i, y - j
+    out = []
+    for tab in tables:
+        out.append((tab[i, j] * (1 - fx) + tab[i + 1, j] * fx) * (1 - fy)
+                   + (tab[i, j + 1] * (1 - fx) + tab[i + 1, j + 1] * fx) * fy)
+    return out
 
 
 def _ecliptic(vec):
@@ -422,8 +429,9 @@ def _zodiacal(coords: SkyCoord, p_obs, v_obs, p_sun, v_sun):
     grid_l, grid_b, mean, mean_sq = _zodiacal_table()
     sign = np.where(dlon >= 0, 1.0, -1.0)
     scale = r_earth_au[None, :] ** -0.5
-    dust_mean = sign * _interp2(grid_l, grid_b, mean, np.abs(dlon), np.abs(beta)) * scale
-    dust_sq = _interp2(grid_l, grid_b, mean_sq, np.abs(dlon), np.abs(beta)) * scale ** 2
+    dust_mean, dust_sq = _interp2(grid_l, grid_b, (mean, mean_sq), np.abs(dlon), np.abs(beta))
+    dust_mean = sign * dust_mean * scale
+    dust_sq = dust_sq * scale ** 2
     v_rel = v_obs - v_sun  # observer velocity relative to the Sun, (3, m)
     obs_los = np.einsum("in,im->nm", shat, v_rel)
     centroid = dust_mean - obs_los
@@ -433,12 +441,127 @@ def _zodiacal(coords: SkyCoord, p_obs, v_obs, p_sun, v_sun):
 
 # ----------------------------------------------------------------------------- separation
 
-def _contaminant_kms(stars, times, loc, source, include_solar_shifts):
+# ----------------------------------------------------------------------------- fast path
+
+_PC_AU = 648000.0 / np.pi
+_AU_M = 149_597_870_700.0
+_GM = {"sun": 1.32712440018e20, "earth": 3.986004418e14}
+
+
+class _Geometry:
+    """Observer, Sun (and Moon on demand) barycentric states, computed once per time."""
+
+    def __init__(self, times: Time, loc: EarthLocation):
+        self.times, self.loc = times, loc
+        self.p_earth, self.v_earth = _body_posvel("earth", times)
+        gp, gv = loc.get_gcrs_posvel(times)
+        self.p_geo = gp.xyz.to_value(u.km).reshape(3, -1)
+        self.p_obs = self.p_earth + self.p_geo
+        self.v_obs = self.v_earth + gv.xyz.to_value(u.km / u.s).reshape(3, -1)
+        self.p_sun, self.v_sun = _body_posvel("sun", times)
+        self._moon = None
+
+    @property
+    def moon(self):
+        if self._moon is None:
+            self._moon = _body_posvel("moon", self.times)
+        return self._moon
+
+    def contaminant_kms(self, source, stars=None):
+        """Geometric contaminant velocity, km/s: (m,) for sun/moon, (n, m) zodiacal."""
+        if source == "sun":
+            return _range_rate(self.p_sun, self.v_sun, self.p_obs, self.v_obs)
+        if source == "moon":
+            p_moon, v_moon = self.moon
+            return (_range_rate(self.p_sun, self.v_sun, p_moon, v_moon)
+                    + _range_rate(p_moon, v_moon, self.p_obs, self.v_obs))
+        return _zodiacal(stars.coords, self.p_obs, self.v_obs, self.p_sun, self.v_sun)[0]
+
+    def zb(self, stars) -> np.ndarray:
+        """Barycentric redshift z_b (n, m): Wright & Eastman (2014) eq. 28 in plain numpy.
+
+        The same formula as barycorrpy's (linear space motion, parallax, light-travel and
+        Shapiro terms), vectorised over targets x times; it agrees with
+        :func:`barycentric_correction` (astropy) to < 1 cm/s (tests) at a fraction of the
+        cost, and is what :func:`velocity_separation` uses.
+        """
+        c = C_MS
+        r_obs = self.p_obs * 1000.0  # m, (3, m)
+        beta = self.v_obs * 1000.0 / c
+        gamma = 1.0 / np.sqrt(1.0 - np.sum(beta ** 2, axis=0))  # (m,)
+        coords = stars.coords
+        ra, dec = coords.ra.rad, coords.dec.rad
+        r0hat = np.stack([np.cos(ra) * np.cos(dec), np.sin(ra) * np.cos(dec), np.sin(dec)])
+        east = np.stack([-np.sin(ra), np.cos(ra), np.zeros_like(ra)])
+        north = np.stack([-np.cos(ra) * np.sin(dec), -np.sin(ra) * np.sin(dec), np.cos(dec)])
+        try:
+            pmra = coords.pm_ra_cosdec.to_value(u.rad / u.yr)
+            pmdec = coords.pm_dec.to_value(u.rad / u.yr)
+        except (AttributeError, TypeError, ValueError):
+            pmra = pmdec = np.zeros_like(ra)
+        mu = pmra * east + pmdec * north  # rad/yr, (3, n)
+        epoch = (np.broadcast_to(coords.obstime.tdb.jd, ra.shape) if coords.obstime is not None
+                 else np.full(ra.shape, 2451545.0))
+        T = (self.times.tdb.jd[None, :] - epoch[:, None]) / 365.25  # yr, (n, m)
+        known = stars.plx_known
+        dist_pc = np.where(known, coords.distance.to_value(u.pc), np.inf) if known.any() \
+            else np.full(ra.shape, np.inf)
+        plx_rad = np.where(known, 1.0 / (dist_pc * _PC_AU), 0.0)  # parallax, rad (0: none)
+        rv = np.nan_to_num(stars.rv_kms) * 1000.0  # m/s (0 where unknown)
+        year = 365.25 * 86400.0
+        vpi = rv / 1000.0 * (1000.0 * year / _AU_M) * plx_rad  # rad/yr
+        vel = mu + vpi * r0hat  # rad/yr, (3, n)
+        r0_m = np.where(known, 1.0 / np.where(known, plx_rad, 1.0), 0.0) * _AU_M
+        beta_star = np.where(known, 1.0, 0.0) * (r0_m * mu / c / year + rv * r0hat / c)  # (3, n)
+        z_lt = (rv * r0_m * np.sum(mu * mu, axis=0) / (year * c * c))[:, None] * T
+        # gravitational potential at the observer: Sun and Earth (the Moon and Jupiter add
+        # < 1 mm/s, almost constant over a night)
+        pot = _GM["sun"] / np.linalg.norm(r_obs - self.p_sun * 1000.0, axis=0)
+        pot += _GM["earth"] / np.linalg.norm(self.p_geo * 1000.0, axis=0)
+        z_grav = 1.0 / (1.0 + pot / c ** 2) - 1.0  # (m,)
+        d = r_obs - self.p_sun * 1000.0  # Sun -> observer
+        dist = np.linalg.norm(d, axis=0)
+        dhat = d / dist
+        R_au = r_obs / _AU_M
+        # Direction to the star at each time without (3, n, m) arrays: with
+        # r = r0hat + vel T (linear motion) and rho = r/|r| - plx R_obs (parallax), every
+        # needed dot product rho_hat . w for a per-time vector w is a (n, m) expression.
+        norm_r = np.sqrt(1.0 + 2.0 * np.sum(r0hat * vel, axis=0)[:, None] * T
+                         + np.sum(vel * vel, axis=0)[:, None] * T ** 2)
+
+        def rhat_dot(w):  # w (3, m) -> (n, m)
+            return (r0hat.T @ w + (vel.T @ w) * T) / norm_r
+
+        p = plx_rad[:, None]
+        rhat_R = rhat_dot(R_au)
+        norm_rho = np.sqrt(1.0 - 2.0 * p * rhat_R + p ** 2 * np.sum(R_au ** 2, axis=0)[None, :])
+
+        def rho_dot(w):
+            return (rhat_dot(w) - p * np.sum(R_au * w, axis=0)[None, :]) / norm_rho
+
+        b_rho = rho_dot(beta)
+        cos = rho_dot(dhat)
+        bs_rho = ((np.sum(beta_star * r0hat, axis=0)[:, None]
+                   + np.sum(beta_star * vel, axis=0)[:, None] * T) / norm_r
+                  - p * (beta_star.T @ R_au)) / norm_rho
+        bs_r0 = np.sum(r0hat * beta_star, axis=0)[:, None]
+        # the Sun's Shapiro term (W&E eq. 27)
+        a = b_rho - cos * np.sum(dhat * beta, axis=0)[None, :]
+        z_shapiro = -2.0 * _GM["sun"] * a / (c * c * dist[None, :] * (1.0 + cos))
+        return (-1.0 - z_shapiro - z_lt + gamma[None, :] * (1.0 + b_rho) * (1.0 + bs_r0)
+                / ((1.0 + bs_rho) * (1.0 + z_grav[None, :])))
+
+
+def _prepare(targets, times, location, source, include_solar_shifts, catalogue_zero_point):
+    stars = _Stars(targets)
+    times = _times(times)
+    loc = _location(location)
     source = _check_source(source)
-    kwargs = {"targets": stars.coords} if source == "zodiacal" else {}
-    v = contaminant_velocity(times, loc, source, include_solar_shifts, **kwargs)
-    v = v.to_value(u.km / u.s)
-    return v if v.ndim == 2 else v[None, :]
+    shifts = _resolve_shifts(include_solar_shifts, catalogue_zero_point)
+    geo = _Geometry(times, loc)
+    v_c = geo.contaminant_kms(source, stars) + solar_line_shift_ms(shifts) / 1000.0
+    v_c = v_c if v_c.ndim == 2 else v_c[None, :]
+    return stars, geo.zb(stars), v_c
 
 
 def _resolve_shifts(include_solar_shifts, catalogue_zero_point):
@@ -452,16 +575,13 @@ def velocity_separation(targets, times, location, source: str, *,
                         include_solar_shifts: bool | None = None) -> u.Quantity:
     """dv = v_contaminant - v_star (km/s), shape (n_targets, n_times); NaN if RV unknown.
 
-    ``include_solar_shifts`` defaults to what ``catalogue_zero_point`` implies.
+    ``include_solar_shifts`` defaults to what ``catalogue_zero_point`` implies. Uses the
+    numpy fast path for z_b (``_Geometry.zb``, < 1 cm/s from the astropy path) and computes
+    the Sun, Moon and observer once per time.
     """
-    stars = _Stars(targets)
-    times = _times(times)
-    loc = _location(location)
-    shifts = _resolve_shifts(include_solar_shifts, catalogue_zero_point)
-    zb = barycentric_correction(stars.coords, times, loc).to_value(u.m / u.s) / C_MS
-    v_star = _topocentric_from_zb(stars.rv_kms, zb)
-    v_c = _contaminant_kms(stars, times, loc, source, shifts)
-    return (v_c - v_star) * u.km / u.s
+    stars, zb, v_c = _prepare(targets, times, location, source, include_solar_shifts,
+                              catalogue_zero_point)
+    return (v_c - _topocentric_from_zb(stars.rv_kms, zb)) * u.km / u.s
 
 
 def velocity_separation_range(targets, times, location, source: str, *, n_sigma: float = 1.0,
@@ -476,16 +596,12 @@ def velocity_separation_range(targets, times, location, source: str, *, n_sigma:
     """
     from .targets import RV_LIMIT_KMS
 
-    stars = _Stars(targets)
-    times = _times(times)
-    loc = _location(location)
-    shifts = _resolve_shifts(include_solar_shifts, catalogue_zero_point)
+    stars, zb, v_c = _prepare(targets, times, location, source, include_solar_shifts,
+                              catalogue_zero_point)
     err = np.where(np.isfinite(stars.rv_err_kms), stars.rv_err_kms, default_rv_err_kms)
     half = n_sigma * err
     rv_hi = np.where(stars.rv_known, stars.rv_kms + half, RV_LIMIT_KMS)
     rv_lo = np.where(stars.rv_known, stars.rv_kms - half, -RV_LIMIT_KMS)
-    zb = barycentric_correction(stars.coords, times, loc).to_value(u.m / u.s) / C_MS
-    v_c = _contaminant_kms(stars, times, loc, source, shifts)
     dv_lo = v_c - _topocentric_from_zb(rv_hi, zb)
     dv_hi = v_c - _topocentric_from_zb(rv_lo, zb)
     return dv_lo * u.km / u.s, dv_hi * u.km / u.s

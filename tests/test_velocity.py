@@ -183,9 +183,20 @@ def test_velocity_separation_and_range(tmp_path):
     dv = kms(V.velocity_separation(t, times, KPNO, "moon"))
     v_star = kms(V.star_observed_velocity(t, times, KPNO))
     v_moon = kms(V.contaminant_velocity(times, KPNO, "moon", True))
-    assert np.allclose(dv[:2], v_moon[None, :] - v_star[:2], atol=1e-9)
+    # velocity_separation's numpy z_b agrees with the astropy path to < 1 cm/s
+    assert np.abs(dv[:2] - (v_moon[None, :] - v_star[:2])).max() < 1e-5
     dv_ss = kms(V.velocity_separation(t, times, KPNO, "moon", catalogue_zero_point="solar_system"))
     assert np.allclose(dv[:2] - dv_ss[:2], 0.286, atol=1e-9)
+
+
+def test_fast_barycentric_path_matches_astropy_path():
+    """The numpy W&E eq. 28 used by velocity_separation vs barycentric_correction."""
+    t = demo_targets()
+    times = Time("2024-01-01T06:00") + np.linspace(0, 700, 60) * u.day
+    geometry = V._Geometry(times, KPNO)
+    fast = geometry.zb(V._Stars(t)) * V.C_MS
+    exact = V.barycentric_correction(t, times, KPNO).to_value(u.m / u.s)
+    assert np.abs(fast - exact).max() < 0.01  # m/s
 
 
 def test_plain_skycoord_targets_and_scalar_time():

@@ -21,7 +21,7 @@ def test_velocity_json_matches_the_library(capsys):
     assert len(out["targets"]) == len(t)
     dv = V.velocity_separation(t, "2027-03-15T06:00", "kpno", "moon").to_value(u.km / u.s)[:, 0]
     got = np.array([row["dv_moon_kms"] for row in out["targets"]])
-    assert np.allclose(got, dv, atol=1e-9)
+    assert np.abs(got - dv).max() < 1e-5  # 1 cm/s: the CLI uses the astropy z_b path
     row = out["targets"][0]
     assert row["dv_moon_kms"] == row["dv_moon_kms"]  # not NaN
     assert abs(row["dv_moon_kms"] - (out["v_moon_kms"] - row["v_star_kms"])) < 1e-12
