@@ -185,7 +185,8 @@ class BinnedSpectrumOperator:
         # hi-res grid: point k at u = (k / oversample - margin_px) * px relative to pixel 0
         u = (np.arange(n_hr) / self.oversample - margin_px) * px
         wave_hr = fmt.wave0 * np.exp(u / C_KMS)
-        self.wave_hr = wave_hr
+        self.hires_range_A = (float(wave_hr[0]), float(wave_hr[-1]))
+        self.hires_step_kms = h
         spectrum.check_coverage(float(wave_hr[0]), float(wave_hr[-1]))
         absorption = 1.0 - spectrum.normalised(wave_hr)
         # cosine taper over the outermost taper_kms at both ends

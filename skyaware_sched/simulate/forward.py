@@ -35,6 +35,9 @@ from .detector import BinnedSpectrumOperator, EchelleFormat
 from .spectra import C_KMS, Spectrum, resolve_spectrum
 
 
+_OPERATOR_CACHE: dict = {}
+
+
 @dataclass(frozen=True)
 class BundleCounts:
     """Broadband (V) counts of the sky in the fibre bundles over one exposure.
@@ -177,8 +180,21 @@ class ForwardModel:
     # ----------------------------------------------------------------- line spectrum
     @cached_property
     def _operator(self) -> BinnedSpectrumOperator:
-        return BinnedSpectrumOperator(self.format, self.spectrum, oversample=self.oversample,
-                                      max_shift_kms=self.max_shift_kms)
+        """The convolved, binned spectrum operator; shared between models with the same
+        spectrum object and spectral format (a small cache: building it synthesises the
+        high-resolution spectrum, ~2-3 s for NEID HR)."""
+        f = self.format
+        key = (id(self.spectrum), f.resolving_power, f.pixels_per_resolution, f.wave0,
+               f.n_global, self.oversample, self.max_shift_kms)
+        hit = _OPERATOR_CACHE.get(key)
+        if hit is not None and hit[0] is self.spectrum:
+            return hit[1]
+        op = BinnedSpectrumOperator(f, self.spectrum, oversample=self.oversample,
+                                    max_shift_kms=self.max_shift_kms)
+        if len(_OPERATOR_CACHE) >= 4:
+            _OPERATOR_CACHE.pop(next(iter(_OPERATOR_CACHE)))
+        _OPERATOR_CACHE[key] = (self.spectrum, op)
+        return op
 
     def normalised_binned(self, dv_kms) -> np.ndarray:
         """(n_dv, n_orders, n_pix) convolved, binned normalised spectrum with the lines

@@ -216,28 +216,35 @@ class G2LineForest(Spectrum):
     line_list : path of a FITS line list (default: iCCF ``ESPRESSO_old_G2.fits``)
     teff_k : temperature for the thermal Doppler width (K); 5772 K (IAU 2015 nominal Sun)
     atomic_mass : mass of the absorber (u); 55.85 (Fe I dominates the G2 line list)
-    microturbulence_kms : 1.0 km/s (solar, e.g. Blackwell et al. 1995)
-    macroturbulence_kms : radial-tangential zeta, 3.6 km/s (Gray's solar value ~3.5-4 km/s)
-    vsini_kms : 1.8 km/s (disk-integrated solar equatorial rotation ~1.9-2.0 km/s, sin i ~ 1)
+    microturbulence_kms : 1.0 km/s (solar)
+    macroturbulence_kms : radial-tangential zeta, 4.0 km/s (the Valenti & Fischer 2005
+        relation gives 3.98 km/s at 5772 K; Gray quotes ~3.5-4 km/s for the Sun)
+    vsini_kms : 1.9 km/s (disk-integrated solar equatorial rotation ~1.9-2.0 km/s)
     limb_darkening : linear coefficient 0.6 (V band, solar)
     damping : Lorentzian HWHM of the optical-depth profile in units of the Doppler width b
+        (0.2: an effective pressure broadening that gives saturated lines their wings;
+        with it the CCF FWHM at R = 100000 is 6.5 km/s, the published solar value)
     max_depth : D_max of eq. (1), the saturation depth (0.95)
-    depth_reference_resolution : resolving power at which the listed depths are taken to
-        have been measured (HARPS, 115000; the old HARPS/ESPRESSO G2 mask weights follow
-        line depths in HARPS-resolution solar-type spectra)
+    depth_reference_resolution : resolving power at which the listed contrasts are taken
+        as isolated-line central depths (50000). The old HARPS/CORALIE G2 mask contrasts
+        are ~0.7 of the measured depths of the same lines in arve's G2 line list (2301
+        lines matched within 0.5 km/s); read as depths at R = 50000 (CORALIE's resolving
+        power), the synthetic depths at R = 115000 match arve's within 2% (median ratio
+        0.98; docs/simulation_forward.md)
     strong_lines : add :data:`STRONG_LINES` (True)
+    depth_scale : multiplies every listed depth (1.0), for sensitivity studies
     """
 
     line_list: str | Path | None = None
     teff_k: float = 5772.0
     atomic_mass: float = 55.85
     microturbulence_kms: float = 1.0
-    macroturbulence_kms: float = 3.6
-    vsini_kms: float = 1.8
+    macroturbulence_kms: float = 4.0
+    vsini_kms: float = 1.9
     limb_darkening: float = 0.6
-    damping: float = 0.03
+    damping: float = 0.2
     max_depth: float = 0.95
-    depth_reference_resolution: float = 115000.0
+    depth_reference_resolution: float = 50000.0
     strong_lines: bool = True
     depth_scale: float = 1.0
     source: str = field(default="", init=False)
@@ -287,23 +294,37 @@ class G2LineForest(Spectrum):
         gamma = self.damping * b
         tau = np.zeros(wave.size)
         u = np.log(wave / wave[0]) * C_KMS  # velocity coordinate of the grid, km/s
-        sel = (self.line_wave > wave[0]) & (self.line_wave < wave[-1])
+        from scipy.special import voigt_profile
+
+        # lines whose (widest possible) window reaches the grid: +/- 1000 km/s
+        pad = np.exp(1000.0 / C_KMS)
+        sel = (self.line_wave > wave[0] / pad) & (self.line_wave < wave[-1] * pad)
         lw, ld = self.line_wave[sel], self.line_depth[sel]
-        if lw.size:
-            tau0 = self._tau0(ld)
-            u_line = np.log(lw / wave[0]) * C_KMS
-            half = int(np.ceil((8.0 * b + 100.0 * gamma) / step)) + 1
+        if lw.size == 0:
+            return tau
+        tau0 = self._tau0(ld)
+        u_line = np.log(lw / wave[0]) * C_KMS
+        centre = np.rint(u_line / step).astype(int)
+        # per-line window: out to where the Lorentzian wing has fallen to 1e-3 in optical
+        # depth (tau0 * gamma / (pi x^2 V(0)) = 1e-3), at least 8 Doppler widths; the
+        # profile is then rolled off smoothly to zero (a function of the distance to the
+        # line centre, not of the grid), so there is no truncation step and the spectrum
+        # stays band-limited and exactly shift-covariant
+        v0 = voigt_profile(0.0, sigma, gamma)
+        width = np.maximum(8.0 * b, np.sqrt(tau0 * gamma / (np.pi * v0 * 1e-3)))
+        n_half = np.ceil(width / step).astype(int) + 1
+        groups = np.ceil(np.log2(n_half) * 4).astype(int)  # quarter-octave buckets
+        reach = (centre + n_half >= 0) & (centre - n_half < wave.size)
+        for g in np.unique(groups[reach]):
+            k = np.nonzero((groups == g) & reach)[0]
+            half = int(n_half[k].max())
             offsets = np.arange(-half, half + 1)
-            centre = np.rint(u_line / step).astype(int)
-            idx = centre[:, None] + offsets[None, :]
+            idx = centre[k, None] + offsets[None, :]
             ok = (idx >= 0) & (idx < wave.size)
             idx_c = np.clip(idx, 0, wave.size - 1)
-            dv = u[idx_c] - u_line[:, None]
-            # the profile is rolled off smoothly to zero at +/-half_kms (a function of the
-            # distance to the line centre, not of the grid): no truncation step, so the
-            # spectrum stays band-limited and exactly shift-covariant
+            dv = u[idx_c] - u_line[k, None]
             half_kms = (half - 1) * step
-            prof = tau0[:, None] * _voigt_shape(dv, sigma, gamma) * _roll_off(dv, half_kms)
+            prof = (tau0[k, None] / v0) * voigt_profile(dv, sigma, gamma) * _roll_off(dv, half_kms)
             tau += np.bincount(idx_c[ok], weights=prof[ok], minlength=wave.size)
         return tau
 
@@ -316,12 +337,21 @@ class G2LineForest(Spectrum):
         # extend the grid so that the convolution is exact at the ends
         ext = wave[0] * np.exp(np.arange(-pad, wave.size + pad) * step / C_KMS)
         flux = 1.0 - self.max_depth * (1.0 - np.exp(-self.optical_depth(ext)))
-        from scipy.signal import oaconvolve
-
-        flux = oaconvolve(flux, kernel, mode="same")[pad:-pad]
+        flux = _convolve_same(flux, kernel)[pad:-pad]
         if self.strong_lines:
             flux *= strong_line_transmission(wave)
         return flux
+
+
+def _convolve_same(x: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """Linear convolution of ``x`` with an odd-length centred ``kernel`` ('same' size), by FFT."""
+    from scipy.fft import irfft, next_fast_len, rfft
+
+    n = x.size + kernel.size - 1
+    m = next_fast_len(n, real=True)
+    full = irfft(rfft(x, m) * rfft(kernel, m), m)[:n]
+    start = (kernel.size - 1) // 2
+    return full[start:start + x.size]
 
 
 def _roll_off(x, half):
@@ -431,8 +461,9 @@ def pseudo_continuum(wave: np.ndarray, flux: np.ndarray, window_kms: float = 150
             xs.append(u[j])
             ys.append(flux[j])
     xs, ys = np.array(xs), np.array(ys)
-    if xs.size < 5:
-        return np.full_like(flux, np.max(flux))
+    if xs.size < 5:  # short spectra: a low-order polynomial through the window maxima
+        coef = np.polyfit(xs, ys, min(2, xs.size - 1))
+        return np.maximum(np.polyval(coef, u), 0.5 * np.max(ys) * 1e-3)
     spline = make_smoothing_spline(xs, ys, lam=(3 * window_kms) ** 3)
     cont = spline(u)
     return np.maximum(cont, 0.5 * np.max(ys) * 1e-3)
