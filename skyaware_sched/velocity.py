@@ -28,7 +28,8 @@ location: an ``EarthLocation``, a :class:`~skyaware_sched.sites.Site` or a site 
   scales). With ``include_solar_shifts=True`` the Sun's gravitational redshift and
   disk-integrated convective blueshift are added (see "catalogue zero point").
 - :func:`velocity_separation` -> dv in km/s (n_targets, n_times); NaN where the RV is
-  unknown. :func:`velocity_separation_range` -> (lo, hi) km/s: the catalogue RV
+  unknown. It evaluates z_b with a plain-numpy Wright & Eastman eq. 28 (``_Geometry.zb``,
+  within 1 mm/s of the astropy path) and the Sun, Moon and observer once per time. :func:`velocity_separation_range` -> (lo, hi) km/s: the catalogue RV
   uncertainty (``rv_err_kms``, or ``DEFAULT_RV_ERR_KMS`` when it is not given) as a dv
   range; an unknown RV gives the widest plausible range (star RV anywhere within
   +/- ``targets.RV_LIMIT_KMS``), so the forecast takes the worst case over it.

@@ -35,7 +35,6 @@ def test_star_velocity_sign_and_first_order_relation():
     # independent first-order BC: observer velocity projected on the star direction,
     # from a finite difference of astropy positions (BC > 0 when moving toward the star)
     dt = 60.0 * u.s
-    from astropy.coordinates import CartesianRepresentation  # noqa: F401
 
     def obs_pos(tt):
         return (get_body_barycentric("earth", tt).xyz.to_value(u.km)
