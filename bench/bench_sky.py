@@ -7,7 +7,10 @@ numpy product, all formulas on (n_targets, n_times) arrays).
 Naive: one astropy ``AltAz`` transform per target (over all times; the Sun and Moon once),
 then a scalar Python formula per (target, time) point. The naive way is timed on
 ``--naive-targets`` targets and scaled linearly to the full target count (it is linear in
-the number of targets); the script says so in its output. Results agree to < 1e-6 mag.
+the number of targets); the script says so in its output. Results agree to a few 1e-3 mag:
+the naive way takes the Moon from astropy's builtin lunar series, which differs from the
+package's ERFA moon98 by up to 20 arcsec (it matters only close to the Moon and in the
+horizon taper at moonrise/moonset; with the same Moon the two agree to 7e-7 mag).
 """
 from __future__ import annotations
 

@@ -1,31 +1,34 @@
 """Sun and Moon geometry computed once per time, and fast target alt/az for many targets.
 
-:class:`SunMoon` evaluates the Sun and the Moon once per time (vectorised over times) with
-astropy's builtin (ERFA) ephemeris, offline: topocentric refraction-free altitude and
-azimuth, Moon phase angle, illuminated fraction and distances, and unit vectors for fast
-separations. :meth:`SunMoon.target_altaz` then gives the apparent, refraction-free
-altitude/azimuth of many targets at all times, shaped ``(n_targets, n_times)``, with plain
-numpy instead of one astropy transform per target:
+:class:`SunMoon` evaluates the Sun and the Moon once per time, vectorised over times and
+offline, with the ERFA routines behind astropy's builtin ephemeris: topocentric
+refraction-free altitude and azimuth, Moon phase angle, illuminated fraction and distances,
+and unit vectors for fast separations. Everything goes through one matrix per time,
 
-    u_topo(target, t) = R_ENU(lat, lon) . C2T(t) . normalise(u_ICRS(target) + v_obs(t) / c)
+    u_topo = R_ENU(lat, lon) . C2T(t) . normalise(u_GCRS + v_obs(t) / c),
 
-- ``C2T(t)`` is the IAU 2006/2000A celestial-to-terrestrial matrix (``erfa.c2t06a``:
-  frame bias, precession-nutation, Earth rotation angle from UT1 and polar motion from the
-  IERS tables of astropy-iers-data), computed once per time;
-- ``v_obs`` is the observer's barycentric velocity (Earth's orbit, ``erfa.epv00``, plus the
-  site's diurnal velocity), giving annual and diurnal aberration to first order in v/c
-  (the neglected second-order term is ~1e-8 rad);
-- ``R_ENU`` turns Earth-fixed axes into east/north/up at the site's geodetic latitude and
+- ``C2T(t)``: the IAU 2006/2000A celestial-to-terrestrial matrix (CIO based: CIP X, Y, s from
+  ``erfa.xys06a``, interpolated from a 6-hour grid for long time series; Earth rotation angle
+  from UT1; polar motion from the IERS tables of astropy-iers-data); identical to
+  ``erfa.c2t06a`` to 1e-9 rad;
+- ``v_obs``: the observer's barycentric velocity (Earth's orbit from ``erfa.epv00`` plus the
+  site's rotation), giving annual and diurnal aberration to first order in v/c (the
+  neglected second-order term is ~1e-8 rad);
+- ``R_ENU``: Earth-fixed axes to east/north/up at the site's geodetic latitude and
   longitude, as astropy's ``AltAz`` frame does.
 
-Neglected: gravitational light deflection by the Sun (< 0.01 arcsec more than 45 deg from
-the Sun, 1.75 arcsec at the limb), the stars' parallax and proper motion since the
-coordinates' epoch (the targets' ICRS RA/Dec are used as given). Measured agreement with
-astropy ``AltAz(pressure=0)``: 0.07 arcsec at worst, 0.004 arcsec median
-(``tests/test_ephemeris.py`` requires < 0.01 deg = 36 arcsec and < 0.5 arcsec).
-Altitudes are geometric (no refraction) everywhere in the sky model: the KS91 and twilight
-fits are functions of true zenith distance, and refraction only matters within a few
-degrees of the horizon.
+The Sun is Earth's heliocentric position from ``erfa.epv00`` (astropy's builtin ephemeris):
+it agrees with astropy ``get_body`` + ``AltAz(pressure=0)`` to 0.015 arcsec. The Moon is
+``erfa.moon98`` (Simon et al. 1994 / Meeus), corrected for light time. Astropy's builtin lunar
+series is a different truncation of the same theory. Both are ~7 arcsec and < 50 km from
+JPL DE421; moon98 is the better of the two in distance (8 km). The two differ from each other by
+up to 20 arcsec topocentric (< 0.01 deg, the contract). Targets (:meth:`SunMoon.target_altaz`)
+take their ICRS RA/Dec as given (parallax and proper motion since the epoch are left out)
+and agree with astropy ``AltAz(pressure=0)`` to 0.07 arcsec at worst, 0.004 arcsec median.
+Light deflection by the Sun is left out (< 0.01 arcsec beyond 45 deg from it). Altitudes
+are geometric (no refraction) everywhere in the sky model: the KS91 and twilight fits are
+functions of true zenith distance, and refraction only matters within a few degrees of the
+horizon.
 """
 from __future__ import annotations
 
@@ -34,7 +37,7 @@ from dataclasses import dataclass
 import astropy.units as u
 import erfa
 import numpy as np
-from astropy.coordinates import AltAz, EarthLocation, SkyCoord, get_body
+from astropy.coordinates import EarthLocation, SkyCoord
 from astropy.time import Time
 from astropy.utils import iers
 
@@ -87,13 +90,6 @@ def _altaz_from_enu(enu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return alt, az
 
 
-def _enu_from_altaz(alt_deg, az_deg) -> np.ndarray:
-    alt = np.radians(alt_deg)
-    az = np.radians(az_deg)
-    ca = np.cos(alt)
-    return np.stack([ca * np.sin(az), ca * np.cos(az), np.sin(alt)], axis=-1)
-
-
 @dataclass(frozen=True)
 class TargetAltAz:
     """Apparent, refraction-free target directions, arrays shaped (n_targets, n_times)."""
@@ -144,29 +140,30 @@ class SunMoon:
         t = self.times
         # Beyond the IERS tables astropy warns (UT1, polar motion) and carries on; the
         # caller's warning filters decide what is shown (the CLI prints one line).
-        sun = get_body("sun", t, location)
-        moon = get_body("moon", t, location)
-        frame = AltAz(obstime=t, location=location, pressure=0 * u.hPa)
-        sun_aa = sun.transform_to(frame)
-        moon_aa = moon.transform_to(frame)
-        self._c2t = self._celestial_to_enu(t, location)
-        self._v_obs = self._observer_velocity_c(t, location)
+        c2t = _celestial_to_terrestrial(t)
+        self._c2t = np.einsum("ij,njk->nik", _itrs_to_enu(location), c2t)
+        r_obs_km, v_obs_kms = _observer_gcrs(c2t, location)
+        tdb, tt = t.tdb, t.tt
+        pvh, pvb = erfa.epv00(tdb.jd1, tdb.jd2)  # Earth, heliocentric and barycentric
+        self._v_obs = pvb["v"] / _C_AU_PER_DAY + v_obs_kms / _C_KM_S
+        moon_pv = erfa.moon98(tt.jd1, tt.jd2)  # geocentric Moon, GCRS axes
 
-        self.sun_alt_deg = np.asarray(sun_aa.alt.deg, dtype=float)
-        self.sun_az_deg = np.asarray(sun_aa.az.deg, dtype=float)
-        self.moon_alt_deg = np.asarray(moon_aa.alt.deg, dtype=float)
-        self.moon_az_deg = np.asarray(moon_aa.az.deg, dtype=float)
-        self.sun_enu = _enu_from_altaz(self.sun_alt_deg, self.sun_az_deg)
-        self.moon_enu = _enu_from_altaz(self.moon_alt_deg, self.moon_az_deg)
-
-        s = sun.cartesian.xyz.to_value(u.km).T  # (n, 3) observer -> Sun
-        m = moon.cartesian.xyz.to_value(u.km).T  # (n, 3) observer -> Moon
+        s = -pvh["p"] * _AU_KM - r_obs_km  # observer -> Sun (km)
+        m = moon_pv["p"] * _AU_KM - r_obs_km  # observer -> Moon (km)
+        # the Moon where it was when the light left it (1.3 s; ~0.7 arcsec)
+        v_moon_rel = moon_pv["v"] * _AU_KM / 86400.0 - v_obs_kms
+        m = m - v_moon_rel * (np.linalg.norm(m, axis=1) / _C_KM_S)[:, None]
         self.sun_distance_km = np.linalg.norm(s, axis=1)
         self.moon_distance_km = np.linalg.norm(m, axis=1)
-        geo = moon.frame.obsgeoloc.xyz.to_value(u.km).T  # geocentre -> observer
-        self.earth_moon_distance_km = np.linalg.norm(m + geo, axis=1)
+        self.earth_moon_distance_km = np.linalg.norm(moon_pv["p"], axis=1) * _AU_KM
         self.sun_gcrs_unit = s / self.sun_distance_km[:, None]
         self.moon_gcrs_unit = m / self.moon_distance_km[:, None]
+
+        self.sun_enu = self._apparent_enu(self.sun_gcrs_unit)
+        self.moon_enu = self._apparent_enu(self.moon_gcrs_unit)
+        self.sun_alt_deg, self.sun_az_deg = _altaz_from_enu(self.sun_enu)
+        self.moon_alt_deg, self.moon_az_deg = _altaz_from_enu(self.moon_enu)
+
         moon_to_sun = s - m
         moon_to_obs = -m
         cos_phase = np.sum(moon_to_sun * moon_to_obs, axis=1) / (
@@ -178,36 +175,16 @@ class SunMoon:
         self.sun_ecliptic_lon_deg = np.degrees(
             np.arctan2(np.cos(eps) * y + np.sin(eps) * z, x)) % 360.0
 
+    def _apparent_enu(self, unit_gcrs: np.ndarray) -> np.ndarray:
+        """(n_times, 3) GCRS-axis directions, one per time -> aberrated ENU unit vectors."""
+        app = unit_gcrs + self._v_obs
+        app /= np.linalg.norm(app, axis=-1, keepdims=True)
+        return np.einsum("nij,nj->ni", self._c2t, app)
+
     def __len__(self) -> int:
         return len(self.times)
 
     # --- targets -----------------------------------------------------------------------
-    @staticmethod
-    def _celestial_to_enu(t: Time, location: EarthLocation) -> np.ndarray:
-        """(n_times, 3, 3) matrices from GCRS axes to the site's east/north/up axes."""
-        table = iers.earth_orientation_table.get()
-        xp, yp = table.pm_xy(t)
-        tt, ut1 = t.tt, t.ut1
-        c2t = erfa.c2t06a(tt.jd1, tt.jd2, ut1.jd1, ut1.jd2,
-                          xp.to_value(u.rad), yp.to_value(u.rad))
-        lon = location.geodetic.lon.rad
-        lat = location.geodetic.lat.rad
-        sl, cl, sp, cp = np.sin(lon), np.cos(lon), np.sin(lat), np.cos(lat)
-        enu = np.array([[-sl, cl, 0.0],
-                        [-sp * cl, -sp * sl, cp],
-                        [cp * cl, cp * sl, sp]])
-        return np.einsum("ij,njk->nik", enu, c2t)
-
-    @staticmethod
-    def _observer_velocity_c(t: Time, location: EarthLocation) -> np.ndarray:
-        """(n_times, 3) barycentric velocity of the observer in units of c (GCRS axes)."""
-        tdb = t.tdb
-        _, pvb = erfa.epv00(tdb.jd1, tdb.jd2)
-        v_earth = pvb["v"] / _C_AU_PER_DAY
-        _, vel = location.get_gcrs_posvel(t)
-        v_site = vel.xyz.to_value(u.km / u.s).T / 299_792.458
-        return v_earth + v_site
-
     def target_altaz(self, targets) -> TargetAltAz:
         """Apparent refraction-free alt/az of many targets at all times, (n_targets, n_times).
 
@@ -227,6 +204,59 @@ class SunMoon:
     def sun_separation_deg(self, target: TargetAltAz) -> np.ndarray:
         """Target-Sun angular separation (degrees), (n_targets, n_times)."""
         return _angle_deg(target.enu, self.sun_enu[None, :, :])
+
+
+_AU_KM = 149_597_870.700
+_C_KM_S = 299_792.458
+_EARTH_ROTATION_RAD_S = 7.292115855306589e-5  # 2 pi x 1.00273781191135448 / 86400 s
+_XYS_STEP_DAYS = 0.25
+
+
+def _cip_xys(tt: Time) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CIP X, Y and CIO locator s (IAU 2006/2000A, ``erfa.xys06a``), in radians.
+
+    The nutation series is the costly part; for many times it is evaluated every 6 h and
+    interpolated linearly: the shortest nutation periods of note (13.7 d, 0.2 arcsec) leave
+    an interpolation error below 0.005 arcsec.
+    """
+    mjd = (tt.jd1 - 2400000.5) + tt.jd2
+    if len(mjd) <= 16:
+        return erfa.xys06a(tt.jd1, tt.jd2)
+    grid = np.arange(mjd.min() - _XYS_STEP_DAYS, mjd.max() + 2 * _XYS_STEP_DAYS, _XYS_STEP_DAYS)
+    if len(grid) >= len(mjd):
+        return erfa.xys06a(tt.jd1, tt.jd2)
+    gx, gy, gs = erfa.xys06a(np.full(grid.shape, 2400000.5), grid)
+    return np.interp(mjd, grid, gx), np.interp(mjd, grid, gy), np.interp(mjd, grid, gs)
+
+
+def _celestial_to_terrestrial(t: Time) -> np.ndarray:
+    """(n, 3, 3) GCRS -> ITRS matrices: CIO-based IAU 2006/2000A with UT1 and polar motion
+    from the IERS tables (equivalent to ``erfa.c2t06a``)."""
+    tt, ut1 = t.tt, t.ut1
+    x, y, s = _cip_xys(tt)
+    rc2i = erfa.c2ixys(x, y, s)
+    era = erfa.era00(ut1.jd1, ut1.jd2)
+    xp, yp = iers.earth_orientation_table.get().pm_xy(t)
+    rpom = erfa.pom00(xp.to_value(u.rad), yp.to_value(u.rad), erfa.sp00(tt.jd1, tt.jd2))
+    return erfa.c2tcio(rc2i, era, rpom)
+
+
+def _itrs_to_enu(location: EarthLocation) -> np.ndarray:
+    """(3, 3) rotation from Earth-fixed axes to east/north/up at the geodetic position."""
+    lon = location.geodetic.lon.rad
+    lat = location.geodetic.lat.rad
+    sl, cl, sp, cp = np.sin(lon), np.cos(lon), np.sin(lat), np.cos(lat)
+    return np.array([[-sl, cl, 0.0], [-sp * cl, -sp * sl, cp], [cp * cl, cp * sl, sp]])
+
+
+def _observer_gcrs(c2t: np.ndarray, location: EarthLocation):
+    """Observer's geocentric position (km) and velocity (km/s) on GCRS axes, (n, 3) each."""
+    r_itrs = np.array([location.x.to_value(u.km), location.y.to_value(u.km),
+                       location.z.to_value(u.km)])
+    v_itrs = _EARTH_ROTATION_RAD_S * np.array([-r_itrs[1], r_itrs[0], 0.0])
+    r = np.einsum("nji,j->ni", c2t, r_itrs)  # c2t^T . r
+    v = np.einsum("nji,j->ni", c2t, v_itrs)
+    return r, v
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:

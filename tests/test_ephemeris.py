@@ -44,14 +44,36 @@ def test_target_altaz_matches_astropy(night, targets):
     assert np.abs(ours.alt_deg - ref.alt.deg).max() * 3600 < 0.5
 
 
+def _sep_arcsec(alt1, az1, alt2, az2):
+    a = SkyCoord(az1 * u.deg, alt1 * u.deg, frame="altaz")
+    return a.separation(SkyCoord(az2 * u.deg, alt2 * u.deg, frame="altaz")).arcsec
+
+
 def test_sun_moon_altaz_match_astropy(night):
+    """Sun: same ephemeris (ERFA epv00) as astropy, < 0.1 arcsec. Moon: ERFA moon98 here,
+    astropy's builtin Meeus/ELP series there; both ~7 arcsec from DE421, < 0.01 deg apart."""
     times, sm = night
-    for body, alt, az in (("sun", sm.sun_alt_deg, sm.sun_az_deg),
-                          ("moon", sm.moon_alt_deg, sm.moon_az_deg)):
-        ref = _altaz(get_body(body, times, SITE.location), times, SITE.location)
-        np.testing.assert_allclose(alt, ref.alt.deg, atol=1e-6)
-        daz = (az - ref.az.deg + 180) % 360 - 180
-        assert np.max(np.abs(daz * np.cos(np.radians(alt)))) < 1e-6
+    ref = _altaz(get_body("sun", times, SITE.location), times, SITE.location)
+    assert _sep_arcsec(sm.sun_alt_deg, sm.sun_az_deg, ref.alt.deg, ref.az.deg).max() < 0.1
+    ref = _altaz(get_body("moon", times, SITE.location), times, SITE.location)
+    assert _sep_arcsec(sm.moon_alt_deg, sm.moon_az_deg, ref.alt.deg, ref.az.deg).max() < 36.0
+
+
+def test_moon_against_jpl_de421():
+    """Geocentric Moon (moon98) against JPL DE421 (the ``de421`` package, via jplephem)."""
+    import de421
+    from jplephem.ephem import Ephemeris
+
+    times = Time("2027-01-01") + np.linspace(0, 300, 400) * u.day  # inside the IERS tables
+    sm = SunMoon(times, SITE)
+    de = Ephemeris(de421).position("moon", times.tdb.jd).T  # km, geocentric, ICRF axes
+    assert np.abs(sm.earth_moon_distance_km - np.linalg.norm(de, axis=1)).max() < 15.0
+    # topocentric direction from DE421: subtract the observer's geocentric position
+    obs, _ = SITE.location.get_gcrs_posvel(times)
+    topo = de - obs.xyz.to_value(u.km).T
+    topo /= np.linalg.norm(topo, axis=1)[:, None]
+    cos = np.clip(np.sum(topo * sm.moon_gcrs_unit, axis=1), -1, 1)
+    assert np.degrees(np.arccos(cos)).max() * 3600 < 15.0
 
 
 def test_moon_phase_illumination_and_distance(night):
@@ -62,12 +84,13 @@ def test_moon_phase_illumination_and_distance(night):
     elong = sun.separation(moon, origin_mismatch="ignore").rad
     alpha = np.degrees(np.arctan2(sun.distance * np.sin(elong),
                                   moon.distance - sun.distance * np.cos(elong)))
-    np.testing.assert_allclose(sm.moon_phase_angle_deg, alpha.value, atol=1e-3)
+    np.testing.assert_allclose(sm.moon_phase_angle_deg, alpha.value, atol=0.01)
     np.testing.assert_allclose(sm.moon_illumination,
-                               0.5 * (1 + np.cos(np.radians(alpha.value))), atol=1e-5)
-    np.testing.assert_allclose(sm.moon_distance_km, moon.distance.km, rtol=1e-9)
+                               0.5 * (1 + np.cos(np.radians(alpha.value))), atol=1e-4)
+    np.testing.assert_allclose(sm.moon_distance_km, moon.distance.km, atol=60.0)
+    np.testing.assert_allclose(sm.sun_distance_km, sun.distance.km, rtol=1e-7)
     geo = get_body("moon", times)
-    np.testing.assert_allclose(sm.earth_moon_distance_km, geo.distance.km, atol=2.0)
+    np.testing.assert_allclose(sm.earth_moon_distance_km, geo.distance.km, atol=60.0)
     # 2027-03-16/17: waxing gibbous, 65-70 % lit (full Moon on 2027-03-22)
     assert 0.6 < sm.moon_illumination.mean() < 0.75
 
@@ -78,10 +101,10 @@ def test_separations_match_astropy(night, targets):
     ref_t = _altaz(targets[:, None], times[None, :], SITE.location)
     ref_m = _altaz(get_body("moon", times, SITE.location), times, SITE.location)
     ref = ref_t.separation(ref_m[None, :]).deg
-    np.testing.assert_allclose(sm.moon_separation_deg(geo), ref, atol=1e-3)
+    np.testing.assert_allclose(sm.moon_separation_deg(geo), ref, atol=0.01)
     ref_s = _altaz(get_body("sun", times, SITE.location), times, SITE.location)
     np.testing.assert_allclose(sm.sun_separation_deg(geo), ref_t.separation(ref_s[None, :]).deg,
-                               atol=1e-3)
+                               atol=1e-4)
 
 
 def test_sun_ecliptic_longitude(night):
