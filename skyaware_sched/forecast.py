@@ -240,28 +240,76 @@ def reference_conditions(table, instrument) -> tuple[float, float]:
     return float(airmass), float(seeing)
 
 
-def _window_mean(values: np.ndarray, windows: np.ndarray, n_slots: int) -> np.ndarray:
-    """Mean of ``values`` (n_t, n_grid) over [s, s + w_i) for each slot s: (n_t, n_slots)."""
-    cs = np.zeros((values.shape[0], values.shape[1] + 1))
-    np.cumsum(values, axis=1, out=cs[:, 1:])
-    s = np.arange(n_slots)[None, :]
-    w = windows[:, None]
-    rows = np.arange(values.shape[0])[:, None]
-    return (cs[rows, s + w] - cs[rows, s]) / w
+class _SampleGrid:
+    """The fine time grid on which everything is evaluated, and each slot's block on it.
+
+    ``segments`` are uniform runs of block starts (a night of slots, or one audit epoch);
+    each gets its own grid ``start + k * step`` extended past its last start by the longest
+    block, so no block crosses a segment. ``g0`` (n_slots,) is the grid index of each start,
+    ``w`` (n_targets, n_slots) the block length in grid steps.
+    """
+
+    def __init__(self, segments: list[Time], block_s: np.ndarray, sample_step_s: float):
+        starts, g0, w, grids, slot_of_grid = [], [], [], [], []
+        offset = n_slots = 0
+        for seg in segments:
+            step = float((seg[1] - seg[0]).to_value(u.s)) if len(seg) > 1 else sample_step_s
+            win = np.maximum(1, np.round(block_s / step).astype(int))  # (n_t,)
+            n_grid = len(seg) + int(win.max())
+            grids.append(seg[0] + np.arange(n_grid) * step * u.s)
+            g0.append(offset + np.arange(len(seg)))
+            w.append(np.repeat(win[:, None], len(seg), axis=1))
+            slot_of_grid.append(n_slots + np.minimum(np.arange(n_grid), len(seg) - 1))
+            starts.append(seg)
+            offset += n_grid
+            n_slots += len(seg)
+        self.times = Time(np.concatenate([g.jd for g in grids]), format="jd", scale="utc") \
+            if len(grids) > 1 else grids[0]
+        self.starts = Time(np.concatenate([t.jd for t in starts]), format="jd", scale="utc") \
+            if len(starts) > 1 else starts[0]
+        self.g0 = np.concatenate(g0)
+        self.w = np.concatenate(w, axis=1)
+        self.slot_of_grid = np.concatenate(slot_of_grid)
+        self.n_grid = offset
+        self.end = self.g0[None, :] + self.w
+        self.mid = self.g0[None, :] + self.w // 2
+        self.rows = np.arange(self.w.shape[0])[:, None]
+
+    def mean(self, values: np.ndarray) -> np.ndarray:
+        """Block mean of ``values`` (n_t, n_grid) for every (target, slot)."""
+        cs = np.zeros((values.shape[0], values.shape[1] + 1))
+        np.cumsum(values, axis=1, out=cs[:, 1:])
+        return (cs[self.rows, self.end] - cs[self.rows, self.g0[None, :]]) / self.w
+
+    def at_start(self, values: np.ndarray) -> np.ndarray:
+        return values[:, self.g0] if values.ndim == 2 else values[self.g0]
+
+    def at_end(self, values: np.ndarray) -> np.ndarray:
+        return values[self.rows, self.end] if values.ndim == 2 else values[self.end]
+
+    def at_mid(self, values: np.ndarray) -> np.ndarray:
+        return values[self.rows, self.mid] if values.ndim == 2 else values[self.mid]
 
 
-def _as_starts(starts) -> Time:
+def _as_segments(starts) -> list[Time]:
+    """Block starts as a list of uniform, increasing Time runs (InputError otherwise)."""
     from .ephemeris import as_time_array
 
-    t = as_time_array(starts)
-    if len(t) > 1:
-        d = np.diff(t.jd)
-        if np.any(d <= 0):
-            raise InputError("exposure start times must increase", field="starts")
-        if not np.allclose(d, d[0], rtol=1e-6, atol=1e-9):
-            raise InputError("exposure start times must be a uniform grid (use night_slots)",
-                             field="starts")
-    return t
+    runs = list(starts) if isinstance(starts, (list, tuple)) else [starts]
+    out = []
+    for k, run in enumerate(runs):
+        t = as_time_array(run)
+        if len(t) > 1:
+            d = np.diff(t.jd)
+            if np.any(d <= 0):
+                raise InputError(f"exposure start times must increase (segment {k})",
+                                 field="starts")
+            if not np.allclose(d, d[0], rtol=1e-6, atol=1e-9):
+                raise InputError("exposure start times must be a uniform grid (use "
+                                 "night_slots), or a list of uniform segments", field="starts")
+        if len(t):
+            out.append(t)
+    return out
 
 
 # ----------------------------------------------------------------------------- forecast
@@ -271,19 +319,23 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
                        exposures_per_visit=1, limits: ObservingLimits | None = None,
                        conditions: Conditions | None = None,
                        catalogue_zero_point: str = "absolute",
-                       budget_applies_to: str = "exposure", table=None) -> Forecast:
+                       budget_applies_to: str = "exposure", table=None,
+                       sample_step_s: float = 60.0) -> Forecast:
     """Contamination forecast for every (target, block start); see the module docstring.
 
     Parameters
     ----------
     targets : TargetList (with V, RV and exposure times)
-    starts : Time (1-D uniform grid, UTC) of block starts, e.g. :func:`night_slots`
+    starts : Time (1-D uniform grid, UTC) of block starts, e.g. :func:`night_slots`; or a
+        list of such grids (several nights, or single epochs), evaluated in one pass
     site : site id / path / Site; default the instrument's site
     instrument, method : instrument id and correction method (an error table must exist)
     budget : Quantity (velocity), contamination budget
     exptime_s : override of the per-target exposure times (s), scalar or (n_targets,)
     exposures_per_visit : int or (n_targets,) array
     table : an ErrorTable to use instead of the packaged one (tests, user tables)
+    sample_step_s : grid step (s) used to integrate a block that has no neighbours (a
+        single-start segment); a uniform grid integrates on its own step
     """
     from . import velocity as vel
     from .instruments import load_instrument
@@ -304,9 +356,8 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
         raise InputError(f"budget must be > 0, got {budget_ms} m/s", field="budget")
     table = table if table is not None else load_table(inst.id, method)
 
-    starts = _as_starts(starts)
-    n_t, n_slots = len(targets), len(starts)
-    step_s = float((starts[1] - starts[0]).to_value(u.s)) if n_slots > 1 else 60.0
+    segments = _as_segments(starts)
+    n_t = len(targets)
 
     # exposure blocks -------------------------------------------------------------------
     texp = np.broadcast_to(np.asarray(exptime_s if exptime_s is not None else
@@ -319,18 +370,23 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     if np.any(nexp < 1):
         raise InputError("exposures per visit must be >= 1", field="exposures_per_visit")
     block_s = texp * nexp
-    windows = np.maximum(1, np.round(block_s / step_s).astype(int))
-    forecast = Forecast(targets=targets, starts=starts, instrument=inst.id, method=method,
-                        site_id=site.id, budget_ms=budget_ms, exptime_s=texp,
-                        exposures_per_visit=nexp, block_s=block_s)
+    n_slots = sum(len(seg) for seg in segments)
+    forecast = Forecast(targets=targets, starts=Time([], format="jd", scale="utc"),
+                        instrument=inst.id, method=method, site_id=site.id,
+                        budget_ms=budget_ms, exptime_s=texp, exposures_per_visit=nexp,
+                        block_s=block_s)
     if n_t == 0 or n_slots == 0:
+        if segments:
+            forecast.starts = _SampleGrid(segments, np.array([60.0]), sample_step_s).starts
         forecast.arrays = {k: np.zeros((n_t, n_slots)) for k in
                            ("bias_ms", "sigma_ms", "total_ms", "visit_total_ms", "floor_ms")}
         forecast.arrays.update({k: np.zeros((n_t, n_slots), bool)
                                 for k in ("observable", "under_budget", "feasible", "unsafe")})
         return forecast
-    n_grid = n_slots + int(windows.max())
-    grid = starts[0] + np.arange(n_grid) * step_s * u.s
+    sg = _SampleGrid(segments, block_s, sample_step_s)
+    forecast.starts = sg.starts
+    n_grid = sg.n_grid
+    grid = sg.times
 
     # geometry and sky, once on the grid ------------------------------------------------
     model = SkyModel(site)
@@ -340,9 +396,12 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     solar_names = [c for c in SOLAR_COMPONENTS if c in comp_nl]
     nonsolar_nl = sum(comp_nl[c] for c in comp_nl if not sky.is_solar[c])
     if conditions.sky_sb is not None:
-        measured_nl = np.broadcast_to(sb_to_nl(np.asarray(conditions.sky_sb, dtype=float)),
-                                      (n_t, n_grid)) if np.ndim(conditions.sky_sb) < 2 else \
-            _extend(sb_to_nl(np.asarray(conditions.sky_sb, dtype=float)), n_grid)
+        measured = sb_to_nl(np.asarray(conditions.sky_sb, dtype=float))
+        if measured.ndim == 2:  # per (target, slot): hold each slot's value over its block
+            measured_nl = measured[:, sg.slot_of_grid]
+        else:  # scalar, or per target
+            measured_nl = np.broadcast_to(measured.reshape(-1, 1) if measured.ndim else
+                                          measured, (n_t, n_grid))
         solar_model = sum(comp_nl[c] for c in solar_names)
         solar_meas = np.maximum(measured_nl - nonsolar_nl, 0.0)
         scale = np.divide(solar_meas, solar_model, out=np.zeros_like(solar_model),
@@ -431,60 +490,56 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     for off in offsets:
         off = np.where(np.isfinite(off), off, 0.0)
         bias_g, var_g, unsafe_g, floor_g = lookups(off)
-        bias = _window_mean(bias_g, windows, n_slots)
-        sigma = np.sqrt(np.maximum(_window_mean(var_g, windows, n_slots), 0.0))
+        bias = sg.mean(bias_g)
+        sigma = np.sqrt(np.maximum(sg.mean(var_g), 0.0))
         total = np.abs(bias) + sigma
         if best is None:
             best = {"bias_ms": bias, "sigma_ms": sigma, "total_ms": total,
-                    "unsafe": _window_mean(unsafe_g.astype(float), windows, n_slots) > 0,
-                    "floor_ms": np.sqrt(_window_mean(floor_g ** 2, windows, n_slots))}
+                    "unsafe": sg.mean(unsafe_g.astype(float)) > 0,
+                    "floor_ms": np.sqrt(sg.mean(floor_g ** 2))}
             continue
         worse = total > best["total_ms"]
         for key, val in (("bias_ms", bias), ("sigma_ms", sigma), ("total_ms", total)):
             best[key] = np.where(worse, val, best[key])
-        best["unsafe"] |= _window_mean(unsafe_g.astype(float), windows, n_slots) > 0
+        best["unsafe"] |= sg.mean(unsafe_g.astype(float)) > 0
 
     # observability over the block ------------------------------------------------------
-    s = np.arange(n_slots)
-    end = s[None, :] + windows[:, None]
-    rows = np.arange(n_t)[:, None]
     alt = np.asarray(sky.target_alt_deg, dtype=float)
-    alt_start, alt_end = alt[:, :n_slots], alt[rows, end]
+    alt_start, alt_end = sg.at_start(alt), sg.at_end(alt)
     min_alt = limits.min_altitude_deg if limits.min_altitude_deg is not None else \
         site.min_altitude_deg
     sun_alt = np.asarray(sunmoon.sun_alt_deg, dtype=float)
-    sun_ok = (sun_alt[None, :n_slots] <= limits.sun_max_altitude_deg) & \
-        (sun_alt[end] <= limits.sun_max_altitude_deg)
+    moon_alt = np.asarray(sunmoon.moon_alt_deg, dtype=float)
+    sun_ok = (sg.at_start(sun_alt)[None, :] <= limits.sun_max_altitude_deg) & \
+        (sg.at_end(sun_alt) <= limits.sun_max_altitude_deg)
     moon_sep = np.asarray(sky.moon_sep_deg, dtype=float)
-    moon_up = np.asarray(sunmoon.moon_alt_deg, dtype=float) > -0.5
-    sep_ok = ((moon_sep[:, :n_slots] >= limits.min_moon_separation_deg) | ~moon_up[None, :n_slots]) \
-        & ((moon_sep[rows, end] >= limits.min_moon_separation_deg) | ~moon_up[end])
-    mid = np.minimum(s[None, :] + windows[:, None] // 2, n_grid - 1)
-    airmass_mid = airmass[rows, mid]
+    moon_up = moon_alt > -0.5
+    min_sep = limits.min_moon_separation_deg
+    sep_ok = ((sg.at_start(moon_sep) >= min_sep) | ~sg.at_start(moon_up)[None, :]) \
+        & ((sg.at_end(moon_sep) >= min_sep) | ~sg.at_end(moon_up))
     observable = (alt_start >= min_alt) & (alt_end >= min_alt) & sun_ok & sep_ok
     if limits.max_airmass is not None:
-        observable &= (airmass[:, :n_slots] <= limits.max_airmass) & \
-            (airmass[rows, end] <= limits.max_airmass)
+        observable &= (sg.at_start(airmass) <= limits.max_airmass) & \
+            (sg.at_end(airmass) <= limits.max_airmass)
 
     visit_total = np.abs(best["bias_ms"]) + best["sigma_ms"] / np.sqrt(nexp)[:, None]
     judged = best["total_ms"] if budget_applies_to == "exposure" else visit_total
     under = (judged <= budget_ms) & ~best["unsafe"] & np.isfinite(judged)
 
     def block_mean_sb(nl):
-        return nl_to_sb(_window_mean(nl, windows, n_slots))
+        return nl_to_sb(sg.mean(nl))
 
     arrays = {
-        "altitude_deg": alt_start, "altitude_end_deg": alt_end, "airmass": airmass_mid,
-        "moon_sep_deg": moon_sep[:, :n_slots], "vmag_eff": v_eff[rows, mid],
+        "altitude_deg": alt_start, "altitude_end_deg": alt_end, "airmass": sg.at_mid(airmass),
+        "moon_sep_deg": sg.at_start(moon_sep), "vmag_eff": sg.at_mid(v_eff),
         "sky_total_sb": block_mean_sb(solar_nl + nonsolar_nl),
         "sky_solar_sb": block_mean_sb(solar_nl),
     }
     for c in solar_names:
         arrays[f"sky_{c}_sb"] = block_mean_sb(comp_nl[c])
-        arrays[f"dv_{c}_kms"] = dv_nominal[c][rows, mid] if rv_known.all() else \
-            np.where(rv_known[:, None], dv_nominal[c][rows, mid], np.nan)
-    dv_b = np.choose(brightest[rows, mid], [arrays[f"dv_{c}_kms"] for c in solar_names])
-    arrays["dv_kms"] = np.where(solar_nl[rows, mid] > sb_to_nl(_ABSENT_SB), dv_b, np.nan)
+        arrays[f"dv_{c}_kms"] = np.where(rv_known[:, None], sg.at_mid(dv_nominal[c]), np.nan)
+    dv_b = np.choose(sg.at_mid(brightest), [arrays[f"dv_{c}_kms"] for c in solar_names])
+    arrays["dv_kms"] = np.where(sg.at_mid(solar_nl) > sb_to_nl(_ABSENT_SB), dv_b, np.nan)
     arrays.update(best)
     arrays["visit_total_ms"] = visit_total
     arrays["observable"] = observable
@@ -492,16 +547,8 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     arrays["feasible"] = observable & under
     forecast.arrays = arrays
     forecast.per_time = {
-        "sun_alt_deg": sun_alt[:n_slots],
-        "moon_alt_deg": np.asarray(sunmoon.moon_alt_deg, dtype=float)[:n_slots],
-        "moon_illumination": np.asarray(sunmoon.moon_illumination, dtype=float)[:n_slots],
+        "sun_alt_deg": sg.at_start(sun_alt),
+        "moon_alt_deg": sg.at_start(moon_alt),
+        "moon_illumination": sg.at_start(np.asarray(sunmoon.moon_illumination, dtype=float)),
     }
     return forecast
-
-
-def _extend(arr: np.ndarray, n_grid: int) -> np.ndarray:
-    """Pad a (n_t, n_slots) array along time to the grid length with its last column."""
-    if arr.shape[1] >= n_grid:
-        return arr[:, :n_grid]
-    pad = np.repeat(arr[:, -1:], n_grid - arr.shape[1], axis=1)
-    return np.concatenate([arr, pad], axis=1)

@@ -174,3 +174,20 @@ def test_frame_is_tidy(fc, targets, slots):
                 "sky_solar_sb", "dv_kms", "bias_ms", "sigma_ms", "total_ms", "floor_ms",
                 "observable", "under_budget", "feasible", "sun_alt_deg"):
         assert col in df.columns
+
+
+def test_segments_equal_separate_runs(targets, table):
+    """Two nights in one call give the same numbers as two calls (one vectorised pass)."""
+    a = night_slots("2027-03-20", "kpno", step=20 * u.min)
+    b = night_slots("2027-04-02", "kpno", step=20 * u.min)
+    both = forecast_exposures(targets, [a, b], "kpno", table=table, exptime_s=600.0)
+    one = forecast_exposures(targets, a, "kpno", table=table, exptime_s=600.0)
+    two = forecast_exposures(targets, b, "kpno", table=table, exptime_s=600.0)
+    np.testing.assert_allclose(both.total_ms, np.concatenate([one.total_ms, two.total_ms], 1),
+                               rtol=1e-5)  # float32 table arithmetic
+    np.testing.assert_array_equal(both.observable,
+                                  np.concatenate([one.observable, two.observable], 1))
+    # a single epoch is integrated over its exposure on the sample step
+    single = forecast_exposures(targets, [a[5:6]], "kpno", table=table, exptime_s=600.0,
+                                sample_step_s=20 * 60.0)
+    np.testing.assert_allclose(single.bias_ms[:, 0], one.bias_ms[:, 5], rtol=1e-5)
