@@ -33,6 +33,8 @@ location: an ``EarthLocation``, a :class:`~skyaware_sched.sites.Site` or a site 
   uncertainty (``rv_err_kms``, or ``DEFAULT_RV_ERR_KMS`` when it is not given) as a dv
   range; an unknown RV gives the widest plausible range (star RV anywhere within
   +/- ``targets.RV_LIMIT_KMS``), so the forecast takes the worst case over it.
+  :func:`dv_by_source` gives (dv, lo, hi) for several sources at once (e.g. the sky
+  model's "moon", "twilight", "zodiacal"), sharing the geometry.
 
 Catalogue zero point (FACTS 7)
 ------------------------------
@@ -73,6 +75,7 @@ cometary) broadens the profile further; lines can split below ~30 deg elongation
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import NamedTuple
 
 import astropy.units as u
 import numpy as np
@@ -606,3 +609,47 @@ def velocity_separation_range(targets, times, location, source: str, *, n_sigma:
     dv_lo = v_c - _topocentric_from_zb(rv_hi, zb)
     dv_hi = v_c - _topocentric_from_zb(rv_lo, zb)
     return dv_lo * u.km / u.s, dv_hi * u.km / u.s
+
+
+class DvRange(NamedTuple):
+    """dv and its RV-uncertainty range, km/s, (n_targets, n_times) each."""
+
+    dv: u.Quantity
+    lo: u.Quantity
+    hi: u.Quantity
+
+
+def dv_by_source(targets, times, location, sources=("moon", "twilight", "zodiacal"), *,
+                 n_sigma: float = 1.0,
+                 catalogue_zero_point: str = DEFAULT_CATALOGUE_ZERO_POINT,
+                 include_solar_shifts: bool | None = None,
+                 default_rv_err_kms: float = DEFAULT_RV_ERR_KMS) -> dict[str, DvRange]:
+    """dv, dv_lo, dv_hi for several sources at once (keys as given, e.g. the sky model's
+    component names), sharing the per-time geometry and z_b: what a forecast needs for
+    every solar-type sky component. Same conventions as :func:`velocity_separation` and
+    :func:`velocity_separation_range` (NaN dv and the widest range where the RV is unknown).
+    """
+    from .targets import RV_LIMIT_KMS
+
+    stars = _Stars(targets)
+    times = _times(times)
+    loc = _location(location)
+    canon = {name: _check_source(name) for name in sources}
+    shift_kms = solar_line_shift_ms(_resolve_shifts(include_solar_shifts,
+                                                    catalogue_zero_point)) / 1000.0
+    geo = _Geometry(times, loc)
+    zb = geo.zb(stars)
+    err = np.where(np.isfinite(stars.rv_err_kms), stars.rv_err_kms, default_rv_err_kms)
+    half = n_sigma * err
+    v_star = _topocentric_from_zb(stars.rv_kms, zb)
+    v_star_hi = _topocentric_from_zb(np.where(stars.rv_known, stars.rv_kms + half,
+                                              RV_LIMIT_KMS), zb)
+    v_star_lo = _topocentric_from_zb(np.where(stars.rv_known, stars.rv_kms - half,
+                                              -RV_LIMIT_KMS), zb)
+    out = {}
+    for name, source in canon.items():
+        v_c = geo.contaminant_kms(source, stars) + shift_kms
+        v_c = v_c if v_c.ndim == 2 else v_c[None, :]
+        out[name] = DvRange((v_c - v_star) * u.km / u.s, (v_c - v_star_hi) * u.km / u.s,
+                            (v_c - v_star_lo) * u.km / u.s)
+    return out

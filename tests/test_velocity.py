@@ -216,3 +216,17 @@ def test_bad_velocity_inputs():
         V.velocity_separation(t, "yesterday-ish", KPNO, "moon")
     with pytest.raises(InputError, match="targets"):
         V.barycentric_correction([1, 2], "2027-03-15T06:00", KPNO)
+
+
+def test_dv_by_source_matches_single_source_calls():
+    t = demo_targets()[:6]
+    times = Time("2027-03-15T04:00") + np.arange(5) * u.h
+    both = V.dv_by_source(t, times, KPNO)
+    assert set(both) == {"moon", "twilight", "zodiacal"}
+    for name, source in (("moon", "moon"), ("twilight", "sun"), ("zodiacal", "zodiacal")):
+        dv = V.velocity_separation(t, times, KPNO, source)
+        lo, hi = V.velocity_separation_range(t, times, KPNO, source)
+        assert both[name].dv.shape == (6, 5)
+        assert np.allclose(both[name].dv.value, dv.value, atol=1e-12)
+        assert np.allclose(both[name].lo.value, lo.value, atol=1e-12)
+        assert np.allclose(both[name].hi.value, hi.value, atol=1e-12)
