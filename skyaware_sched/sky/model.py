@@ -149,12 +149,18 @@ class SkyModel:
         moon_sep = sm.moon_separation_deg(geo)
         sun_sep = sm.sun_separation_deg(geo)
 
-        dist = sm.moon_distance_km[None, :] if self.moon_distance_correction else None
-        moon = ks91_moon_nl(sm.moon_phase_angle_deg[None, :], moon_sep,
-                            90.0 - sm.moon_alt_deg[None, :], zenith, k,
-                            moon_distance_km=dist, opposition_effect=self.opposition_effect,
-                            small_separation=self.small_separation,
-                            horizon_taper_deg=self.horizon_taper_deg)
+        moon = np.zeros(zenith.shape)
+        up = sm.moon_alt_deg > -self.horizon_taper_deg  # moonlight is exactly 0 below
+        if self.horizon_taper_deg <= 0:
+            up = sm.moon_alt_deg > 0
+        if up.any():
+            dist = sm.moon_distance_km[None, up] if self.moon_distance_correction else None
+            moon[:, up] = ks91_moon_nl(sm.moon_phase_angle_deg[None, up], moon_sep[:, up],
+                                       90.0 - sm.moon_alt_deg[None, up], zenith[:, up], k,
+                                       moon_distance_km=dist,
+                                       opposition_effect=self.opposition_effect,
+                                       small_separation=self.small_separation,
+                                       horizon_taper_deg=self.horizon_taper_deg)
 
         twilight = np.zeros(zenith.shape)
         lit = sm.sun_alt_deg > TWILIGHT_END_SUN_ALT_DEG  # only these times have twilight
@@ -166,8 +172,9 @@ class SkyModel:
         helio_lon = lon[:, None] - sm.sun_ecliptic_lon_deg[None, :]
         zodi = zodiacal_nl(helio_lon, lat[:, None], zenith, k)
 
-        airglow = ks91_dark_sky_nl(self.dark.airglow_nl, zenith, k)
-        city = ks91_dark_sky_nl(self.dark.light_pollution_nl, zenith, k)
+        eq2 = ks91_dark_sky_nl(1.0, zenith, k)  # KS91 eq. 2 shape, shared by both
+        airglow = self.dark.airglow_nl * eq2
+        city = self.dark.light_pollution_nl * eq2
 
         nl = {"moon": moon, "twilight": twilight, "zodiacal": zodi, "airglow": airglow,
               "light_pollution": np.broadcast_to(city, zenith.shape)}
