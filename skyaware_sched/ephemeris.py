@@ -184,6 +184,18 @@ class SunMoon:
     def __len__(self) -> int:
         return len(self.times)
 
+    def subset(self, index) -> "SunMoon":
+        """The same geometry at ``times[index]`` (a slice, index array or mask), no recomputation."""
+        out = object.__new__(SunMoon)
+        n = len(self.times)
+        for name, value in self.__dict__.items():
+            if isinstance(value, np.ndarray) and value.shape[:1] == (n,):
+                value = value[index]
+            elif name == "times":
+                value = value[index]
+            setattr(out, name, value)
+        return out
+
     # --- targets -----------------------------------------------------------------------
     def target_altaz(self, targets) -> TargetAltAz:
         """Apparent refraction-free alt/az of many targets at all times, (n_targets, n_times).

@@ -210,3 +210,23 @@ def test_sky_cli_validity_notes():
     assert any("daytime" in n for n in validity_notes(45.0, 10.0, 20.0, 1.4))
     assert any("tapered" in n for n in validity_notes(45.0, -30.0, 0.5, 1.4))
     assert any("X = 3" in n for n in validity_notes(10.0, -10.0, 20.0, 5.0))
+
+
+def test_chunked_evaluation_matches_single_pass(kpno, monkeypatch):
+    import skyaware_sched.sky.model as model_module
+
+    rng = np.random.default_rng(5)
+    c = SkyCoord(rng.uniform(0, 360, 6) * u.deg, rng.uniform(-40, 80, 6) * u.deg)
+    times = Time("2027-03-17T01:00") + np.linspace(0, 13, 50) * u.hour
+    sm = kpno.sun_moon(times)
+    whole = kpno.brightness(c, sunmoon=sm)
+    monkeypatch.setattr(model_module, "MAX_POINTS_PER_CHUNK", 6 * 7)  # 7 times a chunk
+    parts = kpno.brightness(c, sunmoon=sm)
+    assert parts.shape == whole.shape == (6, 50)
+    for name in ("total_sb", "solar_sb", "moon_sep_deg", "airmass", "moon_alt_deg"):
+        np.testing.assert_array_equal(getattr(parts, name), getattr(whole, name))
+    for name in COMPONENTS:
+        np.testing.assert_array_equal(parts.components[name], whole.components[name])
+    assert parts.times[-1] == times[-1]
+    sub = sm.subset(slice(10, 20))
+    assert len(sub) == 10 and sub.moon_alt_deg[0] == sm.moon_alt_deg[10]

@@ -37,6 +37,7 @@ from .zodiacal import ecliptic_lon_lat_deg, zodiacal_nl
 __all__ = ["SkyModel", "SkyBrightness", "COMPONENTS", "IS_SOLAR"]
 
 COMPONENTS = ("moon", "twilight", "zodiacal", "airglow", "light_pollution")
+MAX_POINTS_PER_CHUNK = 2_000_000  # (target, time) points computed at once (memory ~1 GB)
 IS_SOLAR = {"moon": True, "twilight": True, "zodiacal": True, "airglow": False,
             "light_pollution": False}
 
@@ -143,6 +144,16 @@ class SkyModel:
         once for these times with :meth:`sun_moon`.
         """
         sm = sunmoon if sunmoon is not None else self.sun_moon(times)
+        n_targets = len(target_unit_vectors(targets))
+        step = max(1, MAX_POINTS_PER_CHUNK // max(n_targets, 1))
+        if len(sm) <= step:
+            return self._brightness(targets, sm)
+        # large inputs: chunks of times keep the (n_targets, n_chunk, 3) work arrays small
+        parts = [self._brightness(targets, sm.subset(slice(i, i + step)))
+                 for i in range(0, len(sm), step)]
+        return _concatenate(parts, sm)
+
+    def _brightness(self, targets, sm: SunMoon) -> SkyBrightness:
         k = self.extinction
         geo = sm.target_altaz(targets)
         zenith = np.clip(geo.zenith_deg, 0.0, 90.0)
@@ -194,3 +205,23 @@ class SkyModel:
                       "moon_distance_correction": self.moon_distance_correction,
                       "small_separation": self.small_separation,
                       "horizon_taper_deg": self.horizon_taper_deg})
+
+
+def _concatenate(parts: list[SkyBrightness], sm: SunMoon) -> SkyBrightness:
+    """Join SkyBrightness chunks along the time axis."""
+    first = parts[0]
+
+    def cat(name, axis):
+        return np.concatenate([getattr(p, name) for p in parts], axis=axis)
+
+    per_point = ("total_sb", "solar_sb", "target_alt_deg", "target_az_deg", "airmass",
+                 "moon_sep_deg", "sun_sep_deg")
+    per_time = ("sun_alt_deg", "moon_alt_deg", "moon_phase_angle_deg", "moon_illumination")
+    kwargs = {name: cat(name, 1) for name in per_point}
+    kwargs.update({name: cat(name, 0) for name in per_time})
+    kwargs["components"] = {c: np.concatenate([p.components[c] for p in parts], axis=1)
+                            for c in COMPONENTS}
+    kwargs["components_nl"] = {c: np.concatenate([p.components_nl[c] for p in parts], axis=1)
+                               for c in COMPONENTS}
+    return SkyBrightness(is_solar=dict(first.is_solar), times=sm.times, site_id=first.site_id,
+                         metadata=dict(first.metadata), **kwargs)
