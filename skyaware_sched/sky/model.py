@@ -29,7 +29,7 @@ from ..ephemeris import SunMoon, target_unit_vectors
 from ..sites import Site, load_site
 from .airmass import kasten_young_airmass
 from .darksky import ks91_dark_sky_nl, split_dark_sky
-from .moon import HORIZON_TAPER_DEG, ks91_moon_nl
+from .moon import HORIZON_TAPER_DEG, ks91_moon_nl, scattering_function
 from .twilight import TWILIGHT_END_SUN_ALT_DEG, twilight_nl
 from .units import nl_to_sb
 from .zodiacal import ecliptic_lon_lat_deg, zodiacal_nl
@@ -124,6 +124,7 @@ class SkyModel:
                  moon_distance_correction: bool = True, small_separation: str = "continuous",
                  horizon_taper_deg: float = HORIZON_TAPER_DEG):
         self.site: Site = load_site(site)
+        scattering_function(10.0, small_separation)  # fail early on an unknown choice
         self.opposition_effect = opposition_effect
         self.moon_distance_correction = moon_distance_correction
         self.small_separation = small_separation
