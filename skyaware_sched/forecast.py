@@ -531,6 +531,7 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
 
     arrays = {
         "altitude_deg": alt_start, "altitude_end_deg": alt_end, "airmass": sg.at_mid(airmass),
+        "azimuth_deg": sg.at_start(np.asarray(sky.target_az_deg, dtype=float)),
         "moon_sep_deg": sg.at_start(moon_sep), "vmag_eff": sg.at_mid(v_eff),
         "sky_total_sb": block_mean_sb(solar_nl + nonsolar_nl),
         "sky_solar_sb": block_mean_sb(solar_nl),

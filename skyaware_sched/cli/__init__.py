@@ -9,18 +9,33 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import pkgutil
 import sys
 
 from ..errors import InputError
 
-# Subcommand modules, in the order ``--help`` lists them.
+# Display order of the subcommands in ``--help``. Subcommands are discovered: every module
+# of this package not starting with "_" is one (so adding a command never edits a shared
+# list); names here that have no module yet are skipped.
 COMMAND_MODULES = [
     "sites",
     "sky",
-    "demo",
     "velocity",
     "instruments",
+    "simulate",
+    "tables",
+    "queue",
+    "feasibility",
+    "audit",
+    "demo",
 ]
+
+
+def command_modules() -> list[str]:
+    """Names of the subcommand modules, in display order."""
+    found = {m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")}
+    ordered = list(dict.fromkeys(n for n in COMMAND_MODULES if n in found))
+    return ordered + sorted(found - set(ordered))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -34,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
                      description="Schedule EPRV observations around solar contamination.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMAND_MODULES:
+    for name in command_modules():
         importlib.import_module(f"{__name__}.{name}").register(sub)
     return parser
 
