@@ -1,0 +1,19 @@
+"""Night queue optimisation (physics-free): a :class:`QueueProblem` in, a :class:`QueueResult`
+out. Solvers: :func:`solve_cpsat` (OR-Tools CP-SAT), :func:`solve_greedy` (baselines and warm
+start), :func:`solve_astroplan` (astroplan's PriorityScheduler). :func:`check_result` is the
+independent validity checker; :func:`lp_bound` an independent LP upper bound. See docs/queue.md.
+"""
+from .astroplan_baseline import solve_astroplan, standard_constraints
+from .bound import lp_bound
+from .check import check_result, check_schedule
+from .cpsat import solve_cpsat
+from .greedy import greedy_visits, solve_greedy
+from .problem import (REASON_LOST, REASON_NEVER_UP, REASON_NOT_FOUND, REASON_OVER_BUDGET,
+                      Budget, Overheads, QueueProblem)
+from .result import QueueResult, SolverReport, build_result, metrics
+
+__all__ = ["Budget", "Overheads", "QueueProblem", "QueueResult", "SolverReport",
+           "REASON_LOST", "REASON_NEVER_UP", "REASON_NOT_FOUND", "REASON_OVER_BUDGET",
+           "build_result", "check_result", "check_schedule", "greedy_visits", "lp_bound",
+           "metrics", "solve_astroplan", "solve_cpsat", "solve_greedy",
+           "standard_constraints"]

@@ -1,0 +1,124 @@
+"""An independent checker of schedules.
+
+It re-derives everything from the :class:`QueueProblem` fields alone (it does not use
+:mod:`.model`, the code the schedulers share) and, for sequence-dependent slews, computes the
+telescope positions with astropy at the actual transition times. Use :func:`check_schedule` on
+visits ``[(target, start slot)]`` or :func:`check_result` on a :class:`QueueResult`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .problem import QueueProblem
+
+TOL_S = 1e-6
+
+
+def _exp_slots(problem: QueueProblem, t: int) -> int:
+    return int(math.ceil((problem.exptime_s[t] + problem.overheads.readout_s) / problem.slot_s
+                         - 1e-9))
+
+
+def _slew_s(problem: QueueProblem, t_from: int, t_to: int, slots) -> float:
+    """Largest slew (s) between two targets at the given slot times, positions from astropy."""
+    ov = problem.overheads
+    slots = np.clip(np.asarray(slots, dtype=int), 0, problem.n_slots - 1)
+    if problem.coords is not None and problem.location is not None:
+        from astropy.coordinates import AltAz
+
+        times = problem.slot_time(slots)
+        frame = AltAz(obstime=times, location=problem.location)
+        a = problem.coords[t_from].transform_to(frame)
+        b = problem.coords[t_to].transform_to(frame)
+        alt1, az1, alt2, az2 = a.alt.deg, a.az.deg, b.alt.deg, b.az.deg
+    else:
+        alt1, az1 = problem.alt_deg[t_from, slots], problem.az_deg[t_from, slots]
+        alt2, az2 = problem.alt_deg[t_to, slots], problem.az_deg[t_to, slots]
+    daz = np.abs(np.asarray(az1) - np.asarray(az2)) % 360.0
+    daz = np.minimum(daz, 360.0 - daz)
+    dalt = np.abs(np.asarray(alt1) - np.asarray(alt2))
+    return float(np.max(np.maximum(daz / ov.slew_rate_az_deg_s, dalt / ov.slew_rate_alt_deg_s)))
+
+
+def check_schedule(problem: QueueProblem, visits) -> list[str]:
+    """Return a list of violations (empty = valid). visits: [(target index, start slot)]."""
+    errors: list[str] = []
+    ov = problem.overheads
+    b = problem.budget
+    n, m = problem.observable.shape
+    spans = []  # (start slot, end slot, target)
+    per_target: dict[int, list[int]] = {}
+    accumulated: dict[int, float] = {}
+    for t, s in visits:
+        t, s = int(t), int(s)
+        name = problem.names[t] if 0 <= t < n else f"#{t}"
+        if not 0 <= t < n:
+            errors.append(f"visit of unknown target index {t}")
+            continue
+        e = _exp_slots(problem, t)
+        end = s + e * int(problem.exposures_per_visit[t])
+        if s < 0 or end > m:
+            errors.append(f"{name}: visit [{s}, {end}) leaves the slot grid [0, {m})")
+            continue
+        for k in range(int(problem.exposures_per_visit[t])):
+            slot = s + k * e
+            if not problem.observable[t, slot]:
+                errors.append(f"{name}: exposure {k} starts in slot {slot}, outside its window")
+            if problem.contamination_ms is not None and b.per_exposure_ms is not None:
+                c = problem.contamination_ms[t, slot]
+                if np.isnan(c):
+                    if b.soft_weight is None and b.unknown == "infeasible":
+                        errors.append(f"{name}: exposure {k} at slot {slot} has unknown "
+                                      "contamination (budget needs it known)")
+                    c = 0.0
+                if b.soft_weight is None and c > b.per_exposure_ms:
+                    errors.append(f"{name}: exposure {k} at slot {slot} contamination {c:.4g} "
+                                  f"m/s over the budget {b.per_exposure_ms:g} m/s")
+                accumulated[t] = accumulated.get(t, 0.0) + float(c)
+        spans.append((s, end, t))
+        per_target.setdefault(t, []).append(s)
+    for t, starts in per_target.items():
+        name = problem.names[t]
+        if len(starts) > problem.visits[t]:
+            errors.append(f"{name}: {len(starts)} visits, {problem.visits[t]} requested")
+        starts = sorted(starts)
+        for a, c in zip(starts, starts[1:]):
+            if (c - a) * problem.slot_s < problem.min_spacing_h[t] * 3600.0 - TOL_S or c == a:
+                errors.append(f"{name}: visits at slots {a} and {c} closer than "
+                              f"{problem.min_spacing_h[t]:g} h")
+    if b.per_target_total_ms is not None:
+        for t, total in accumulated.items():
+            if total > b.per_target_total_ms + 1e-9:
+                errors.append(f"{problem.names[t]}: accumulated contamination {total:.4g} m/s "
+                              f"over {b.per_target_total_ms:g} m/s")
+    spans.sort()
+    first_need = ov.settle_s if ov.sequence_dependent else ov.acquisition_s
+    if spans and spans[0][0] * problem.slot_s < first_need - TOL_S:
+        errors.append(f"first visit at slot {spans[0][0]} leaves no time for its "
+                      f"{first_need:g} s overhead")
+    for (s1, e1, t1), (s2, e2, t2) in zip(spans, spans[1:]):
+        gap_s = (s2 - e1) * problem.slot_s
+        if ov.sequence_dependent:
+            need = ov.settle_s + (0.0 if t1 == t2 else _slew_s(problem, t1, t2, [e1, s2]))
+        else:
+            need = ov.acquisition_s
+        if gap_s < need - TOL_S:
+            errors.append(f"{problem.names[t1]} (ends slot {e1}) -> {problem.names[t2]} "
+                          f"(starts slot {s2}): gap {gap_s:g} s < overhead {need:.1f} s")
+    return errors
+
+
+def check_result(result) -> list[str]:
+    """Check a QueueResult: its visits, and that its exposure table matches them."""
+    errors = check_schedule(result.problem, result.visits)
+    problem = result.problem
+    expected = sum(int(problem.exposures_per_visit[t]) for t, _ in result.visits)
+    if len(result.exposures) != expected:
+        errors.append(f"exposure table has {len(result.exposures)} rows, visits imply {expected}")
+    if len(result.exposures):
+        slots = result.exposures["slot"].to_numpy()
+        if np.any(np.diff(slots) <= 0):
+            errors.append("exposure table is not in strictly increasing time order")
+    return errors

@@ -1,0 +1,479 @@
+"""The CP-SAT queue optimiser (OR-Tools).
+
+Model (written out in docs/queue.md):
+
+* a Boolean ``x[t, v, s]`` per target t, visit v < visits[t] and candidate start slot s (the
+  slots where a whole visit is observable and, with a hard budget, every exposure is under
+  budget; optionally thinned to every ``stride``-th slot, window edges kept); each ``x`` is the
+  presence literal of a fixed optional interval [s - lead, s + visit length) (lead = the
+  overhead every visit needs at least);
+* ``sum_s x[t, v, s] = p[t, v] <= 1`` (visit v scheduled at most once), ``p[t, v+1] <= p[t, v]``
+  and ``start[t, v+1] >= start[t, v] + spacing`` when ``p[t, v+1]`` (visits in order, spaced);
+* NoOverlap over all intervals, plus (``cliques=True``) the redundant time-indexed cuts "at
+  most one interval covers slot q" for every interval start q, which give the LP relaxation
+  its strength;
+* sequence-dependent slews (``overheads.sequence_dependent``): AddCircuit over the visits (a
+  depot node closes the tour; skipped visits take self-loops), an arc i -> j forcing
+  ``start_j >= start_i + length_i + transition[t_i, t_j]``;
+* optional per-target accumulated budget: ``sum contamination x <= per_target_total_ms``;
+* objective, maximised: ``sum (M * round(100 priority) - round(100 tie) - soft penalty) x``
+  with M larger than any total tie-break, so the priority sum is optimised first and the
+  tie-break (lower contamination, lower airmass) only separates equal-priority schedules.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .greedy import greedy_visits
+from .model import candidate_starts, prepare
+from .problem import QueueProblem
+from .result import QueueResult, SolverReport, build_result
+
+PRIORITY_SCALE = 100
+TIE_SCALE = 100
+CONTAMINATION_SCALE = 100000  # integer units of 10 micro-m/s for the accumulated budget
+
+
+def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
+                num_workers: int = 2, seed: int = 0,
+                deterministic_time: float | None = None, stride: int = 1,
+                cliques: bool = True, hint: bool = True, log: bool = False,
+                formulation: str = "compact", tie_break_share: float = 0.2) -> QueueResult:
+    """Optimise the night with CP-SAT.
+
+    time_limit_s : wall-clock limit (s), ``None`` for none.
+    num_workers, seed : CP-SAT ``num_workers`` and ``random_seed``.
+    deterministic_time : if given, CP-SAT's ``max_deterministic_time`` (its own work units,
+        independent of machine load) and, with more than one worker, ``interleave_search``:
+        the same problem, seed, worker count and deterministic limit then give the same result.
+        Leave ``time_limit_s`` large (or ``None``) so the wall clock never cuts in.
+    stride : keep every stride-th candidate start (window edges kept). The gap reported is
+        against the bound of the thinned model; ``stride=1`` is the full 1-slot problem.
+    cliques : add the redundant time-indexed cuts (see module docstring).
+    hint : warm start from the greedy schedule (AddHint on every variable).
+    """
+    from ortools.sat.python import cp_model
+
+    t_wall = time.perf_counter()
+    prep = prepare(problem)
+    n = problem.n_targets
+    lead = prep.lead
+    model = cp_model.CpModel()
+
+    cands = [candidate_starts(prep.allowed[t], stride) for t in range(n)]
+    max_visits = int(sum(min(problem.visits[t], c.size) for t, c in enumerate(cands)))
+    big_m = TIE_SCALE * (max_visits + 1)
+    prio_int = np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1).astype(np.int64)
+
+    if formulation == "compact":
+        return _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model,
+                              time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
+                              deterministic_time=deterministic_time, stride=stride, hint=hint,
+                              log=log, tie_break_share=tie_break_share)
+    if formulation != "time-indexed":
+        raise ValueError(f"unknown formulation {formulation!r}")
+    x: dict[tuple[int, int], tuple[np.ndarray, list]] = {}  # (t, v) -> (starts, literals)
+    presence, start_expr = {}, {}
+    intervals, obj_vars, obj_coefs = [], [], []
+    cap = problem.budget.per_target_total_ms
+    for t in range(n):
+        c = cands[t]
+        if c.size == 0:
+            continue
+        dur = int(prep.visit_slots[t])
+        coef = (big_m * prio_int[t]
+                - np.rint(prep.tie[t, c] * TIE_SCALE).astype(np.int64)
+                - np.rint(prep.penalty[t, c] * PRIORITY_SCALE * big_m).astype(np.int64))
+        acc_terms = []
+        for v in range(int(problem.visits[t])):
+            lits = [model.new_bool_var(f"x_{t}_{v}_{s}") for s in c]
+            p = model.new_bool_var(f"p_{t}_{v}")
+            model.add(sum(lits) == p)
+            for s, lit in zip(c, lits):
+                intervals.append(model.new_optional_fixed_size_interval_var(
+                    int(s) - lead, lead + dur, lit, f"i_{t}_{v}_{s}"))
+            keep = coef > 0
+            obj_vars.extend(lit for lit, k in zip(lits, keep) if k)
+            obj_coefs.extend(int(a) for a in coef[keep])
+            for lit, k in zip(lits, keep):
+                if not k:
+                    model.add(lit == 0)
+            x[(t, v)] = (c, lits)
+            presence[(t, v)] = p
+            start_expr[(t, v)] = cp_model.LinearExpr.weighted_sum(lits, [int(s) for s in c])
+            if v > 0:
+                model.add_implication(p, presence[(t, v - 1)])
+                gap = max(int(prep.spacing_slots[t]), dur + int(prep.transition[t, t]), 1)
+                model.add(start_expr[(t, v)] >= start_expr[(t, v - 1)] + gap).only_enforce_if(p)
+            if cap is not None:
+                acc = np.ceil(prep.accumulated[t, c] * CONTAMINATION_SCALE).astype(np.int64)
+                acc_terms.append(cp_model.LinearExpr.weighted_sum(lits, [int(a) for a in acc]))
+        if cap is not None and acc_terms:
+            model.add(sum(acc_terms) <= int(np.floor(cap * CONTAMINATION_SCALE)))
+    if intervals:
+        model.add_no_overlap(intervals)
+    n_cliques = 0
+    if cliques and x:
+        n_cliques = _add_clique_cuts(model, x, prep, lead)
+    n_arcs = 0
+    if problem.overheads.sequence_dependent and x:
+        n_arcs = _add_circuit(model, x, presence, start_expr, prep, problem)
+    model.maximize(cp_model.LinearExpr.weighted_sum(obj_vars, obj_coefs) if obj_vars else 0)
+
+    greedy = greedy_visits(problem, prep, stride=stride) if hint else []
+    if hint:
+        _add_hints(model, x, presence, greedy)
+
+    solver = cp_model.CpSolver()
+    params = solver.parameters
+    params.num_workers = int(num_workers)
+    params.random_seed = int(seed)
+    params.log_search_progress = bool(log)
+    if time_limit_s is not None:
+        params.max_time_in_seconds = float(time_limit_s)
+    if deterministic_time is not None:
+        params.max_deterministic_time = float(deterministic_time)
+        if num_workers > 1:
+            params.interleave_search = True
+    build_s = time.perf_counter() - t_wall
+    status = solver.solve(model)
+    status_name = solver.status_name(status)
+    visits = []
+    if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        for (t, v), (c, lits) in x.items():
+            for s, lit in zip(c, lits):
+                if solver.boolean_value(lit):
+                    visits.append((t, int(s)))
+        objective = float(solver.objective_value)
+        bound = float(solver.best_objective_bound)
+    else:
+        visits = list(greedy)
+        objective, bound = float("nan"), float("nan")
+        if status_name == "UNKNOWN":
+            status_name = "UNKNOWN (greedy schedule returned)"
+    gap = abs(bound - objective) / max(abs(bound), 1.0) if np.isfinite(bound) else float("nan")
+    soft = bool(problem.budget.soft_weight)
+    science_bound = (np.floor((bound + big_m - 1) / big_m) / PRIORITY_SCALE
+                     if np.isfinite(bound) and not soft else float("nan"))
+    report = SolverReport(
+        method="cp-sat", status=status_name, objective=objective, bound=bound, gap=gap,
+        science_bound=float(science_bound), wall_s=time.perf_counter() - t_wall,
+        solve_s=float(solver.wall_time),
+        details={"num_workers": int(num_workers), "seed": int(seed),
+                 "time_limit_s": time_limit_s, "deterministic_time": deterministic_time,
+                 "stride": int(stride), "build_s": build_s,
+                 "candidates": int(sum(len(c) for c, _ in x.values())),
+                 "intervals": len(intervals), "clique_cuts": n_cliques, "arcs": n_arcs,
+                 "big_m": int(big_m), "priority_scale": PRIORITY_SCALE,
+                 "greedy_hint_priority_sum": float(sum(problem.priority[t] for t, _ in greedy)),
+                 "deterministic_work": float(solver.deterministic_time) if hasattr(
+                     solver, "deterministic_time") else float("nan")})
+    result = build_result(problem, visits, report)
+    if np.isfinite(science_bound) and science_bound > 0:
+        report.details["science_gap"] = float(
+            (science_bound - report.science) / science_bound)
+    return result
+
+
+def _add_clique_cuts(model, x, prep, lead) -> int:
+    """At most one visit interval covers each interval start point (time-indexed cuts)."""
+    starts, ends, lits = [], [], []
+    for (t, _v), (c, ls) in x.items():
+        starts.append(c - lead)
+        ends.append(c + int(prep.visit_slots[t]))
+        lits.extend(ls)
+    a = np.concatenate(starts)
+    b = np.concatenate(ends)
+    points = np.unique(a)
+    lo = np.searchsorted(points, a, side="left")
+    hi = np.searchsorted(points, b, side="left")
+    members: list[list[int]] = [[] for _ in points]
+    for k in range(len(a)):
+        for q in range(lo[k], hi[k]):
+            members[q].append(k)
+    added = 0
+    seen = set()
+    for group in members:
+        key = tuple(group)
+        if len(group) > 1 and key not in seen:
+            seen.add(key)
+            model.add_at_most_one(lits[k] for k in group)
+            added += 1
+    return added
+
+
+def _add_circuit(model, x, presence, start_expr, prep, problem) -> int:
+    """AddCircuit over visit nodes with sequence-dependent transitions; returns arc count."""
+    from ortools.sat.python import cp_model
+
+    keys = list(x)
+    node = {key: i + 1 for i, key in enumerate(keys)}
+    n_slots = problem.n_slots
+    start_var = {}
+    lo, hi = {}, {}
+    for key in keys:
+        c = x[key][0]
+        sv = model.new_int_var(0, n_slots, f"start_{key[0]}_{key[1]}")
+        model.add(sv == start_expr[key])
+        start_var[key] = sv
+        lo[key], hi[key] = int(c.min()), int(c.max())
+    arcs = []
+    empty = model.new_bool_var("empty_night")
+    arcs.append((0, 0, empty))
+    for key in keys:
+        model.add_implication(presence[key], empty.Not())
+    for key in keys:
+        i = node[key]
+        arcs.append((i, i, presence[key].Not()))
+        arcs.append((0, i, model.new_bool_var(f"first_{i}")))
+        arcs.append((i, 0, model.new_bool_var(f"last_{i}")))
+    for ki in keys:
+        ti, vi = ki
+        end_lo = lo[ki] + int(prep.visit_slots[ti])
+        for kj in keys:
+            tj, vj = kj
+            if ki == kj:
+                continue
+            if ti == tj and vj != vi + 1:
+                continue
+            trans = int(prep.transition[ti, tj])
+            if end_lo + trans > hi[kj]:
+                continue
+            lit = model.new_bool_var(f"arc_{node[ki]}_{node[kj]}")
+            arcs.append((node[ki], node[kj], lit))
+            model.add(start_var[kj] >= start_var[ki] + int(prep.visit_slots[ti]) + trans
+                      ).only_enforce_if(lit)
+    model.add_circuit(arcs)
+    model._skyaware_arcs = (arcs, node)  # for hints
+    return len(arcs)
+
+
+def _add_hints(model, x, presence, visits):
+    chosen = {}
+    count: dict[int, int] = {}
+    for t, s in sorted(visits, key=lambda v: v[1]):
+        v = count.get(t, 0)
+        count[t] = v + 1
+        chosen[(t, v)] = s
+    for key, (c, lits) in x.items():
+        s_hint = chosen.get(key)
+        for s, lit in zip(c, lits):
+            model.add_hint(lit, int(s == s_hint))
+        model.add_hint(presence[key], int(s_hint is not None))
+    arcs_node = getattr(model, "_skyaware_arcs", None)
+    if arcs_node is None:
+        return
+    arcs, node = arcs_node
+    order = [node[k] for k in sorted(chosen, key=lambda k: chosen[k]) if k in node]
+    used = set(zip([0] + order, order + [0])) if order else {(0, 0)}
+    present_nodes = set(order)
+    for tail, head, lit in arcs:
+        if tail == head and tail != 0:
+            continue  # self-loop literals are negations of presence (already hinted)
+        model.add_hint(lit, int((tail, head) in used))
+    del present_nodes
+
+
+def _set_params(solver, *, time_limit_s, num_workers, seed, deterministic_time, log):
+    params = solver.parameters
+    params.num_workers = int(num_workers)
+    params.random_seed = int(seed)
+    params.log_search_progress = bool(log)
+    if time_limit_s is not None:
+        params.max_time_in_seconds = float(time_limit_s)
+    if deterministic_time is not None:
+        params.max_deterministic_time = float(deterministic_time)
+        if num_workers > 1:
+            params.interleave_search = True
+
+
+def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time_limit_s,
+                   num_workers, seed, deterministic_time, stride, hint, log, tie_break_share):
+    """Compact model: one optional interval per visit with a variable start whose domain is the
+    visit's allowed starts; costs through AddElement; NoOverlap; AddCircuit for slews."""
+    from ortools.sat.python import cp_model
+
+    n_slots = problem.n_slots
+    lead = prep.lead
+    cap = problem.budget.per_target_total_ms
+    keys, start, pres, cost_eff, pen_eff, tie_tables = [], {}, {}, {}, {}, {}
+    intervals = []
+    soft = bool(problem.budget.soft_weight)
+    for t in range(problem.n_targets):
+        c = cands[t]
+        if c.size == 0:
+            continue
+        dur = int(prep.visit_slots[t])
+        pen = np.rint(prep.penalty[t] * PRIORITY_SCALE).astype(np.int64)
+        useful = c[pen[c] < prio_int[t]]  # a start whose soft penalty eats its value is useless
+        if useful.size == 0:
+            continue
+        domain = cp_model.Domain.from_values([int(v) for v in useful])
+        tie_table = np.zeros(n_slots + 1, dtype=np.int64)
+        tie_table[useful] = np.rint(prep.tie[t, useful] * TIE_SCALE)
+        acc_exprs = []
+        for v in range(int(problem.visits[t])):
+            key = (t, v)
+            sv = model.new_int_var_from_domain(domain, f"s_{t}_{v}")
+            p = model.new_bool_var(f"p_{t}_{v}")
+            intervals.append(model.new_optional_interval_var(sv - lead, lead + dur, sv + dur, p,
+                                                             f"i_{t}_{v}"))
+            tie_tables[key] = tie_table  # the tie-break elements join the model in phase 2
+            if soft:
+                pen_table = np.zeros(n_slots + 1, dtype=np.int64)
+                pen_table[useful] = pen[useful]
+                pen_eff[key] = _element_if_present(model, sv, p, pen_table, f"pen_{t}_{v}")
+            if v > 0:
+                prev = (t, v - 1)
+                model.add_implication(p, pres[prev])
+                gap = max(int(prep.spacing_slots[t]), dur + int(prep.transition[t, t]), 1)
+                model.add(sv >= start[prev] + gap).only_enforce_if(p)
+            if cap is not None:
+                acc_table = np.zeros(n_slots + 1, dtype=np.int64)
+                acc_table[useful] = np.ceil(prep.accumulated[t, useful] * CONTAMINATION_SCALE)
+                acc_exprs.append(_element_if_present(model, sv, p, acc_table, f"acc_{t}_{v}"))
+            keys.append(key)
+            start[key], pres[key] = sv, p
+        if cap is not None and acc_exprs:
+            model.add(sum(acc_exprs) <= int(np.floor(cap * CONTAMINATION_SCALE)))
+    if intervals:
+        model.add_no_overlap(intervals)
+    n_arcs = 0
+    arcs, node = [], {}
+    if problem.overheads.sequence_dependent and keys:
+        node = {key: i + 1 for i, key in enumerate(keys)}
+        empty = model.new_bool_var("empty_night")
+        arcs.append((0, 0, empty))
+        for key in keys:
+            i = node[key]
+            model.add_implication(pres[key], ~empty)
+            arcs.append((i, i, ~pres[key]))
+            arcs.append((0, i, model.new_bool_var(f"first_{i}")))
+            arcs.append((i, 0, model.new_bool_var(f"last_{i}")))
+        dom_lo = {k: int(cands[k[0]].min()) for k in keys}
+        dom_hi = {k: int(cands[k[0]].max()) for k in keys}
+        for ki in keys:
+            ti, vi = ki
+            end_lo = dom_lo[ki] + int(prep.visit_slots[ti])
+            for kj in keys:
+                tj, vj = kj
+                if ki == kj or (ti == tj and vj != vi + 1):
+                    continue
+                trans = int(prep.transition[ti, tj])
+                if end_lo + trans > dom_hi[kj]:
+                    continue
+                lit = model.new_bool_var(f"arc_{node[ki]}_{node[kj]}")
+                arcs.append((node[ki], node[kj], lit))
+                model.add(start[kj] >= start[ki] + int(prep.visit_slots[ti]) + trans
+                          ).only_enforce_if(lit)
+        model.add_circuit(arcs)
+        n_arcs = len(arcs)
+    science_expr = sum(int(prio_int[k[0]]) * pres[k] for k in keys) if keys else 0
+    if pen_eff:
+        science_expr = science_expr - sum(pen_eff.values())
+
+    def add_hints(visits):
+        model.clear_hints()
+        chosen, count = {}, {}
+        for t, s in sorted(visits, key=lambda v: v[1]):
+            v = count.get(t, 0)
+            count[t] = v + 1
+            chosen[(t, v)] = s
+        for key in keys:
+            s_hint = chosen.get(key)
+            model.add_hint(pres[key], int(s_hint is not None))
+            if s_hint is not None:
+                model.add_hint(start[key], int(s_hint))
+        if arcs:
+            order = [node[k] for k in sorted(chosen, key=lambda k: chosen[k]) if k in node]
+            used = set(zip([0] + order, order + [0])) if order else {(0, 0)}
+            for tail, head, lit in arcs:
+                if tail == head and tail != 0:
+                    continue
+                model.add_hint(lit, int((tail, head) in used))
+
+    def run(limit_s, det_s):
+        solver = cp_model.CpSolver()
+        _set_params(solver, time_limit_s=limit_s, num_workers=num_workers, seed=seed,
+                    deterministic_time=det_s, log=log)
+        status = solver.solve(model)
+        found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
+        visits = ([(k[0], int(solver.value(start[k]))) for k in keys
+                   if solver.boolean_value(pres[k])] if found else None)
+        return solver, status, visits
+
+    greedy = greedy_visits(problem, prep, stride=stride) if hint else []
+    if hint:
+        add_hints(greedy)
+    build_s = time.perf_counter() - t_wall
+    # phase 1: the priority sum alone
+    share = 1.0 - tie_break_share
+    limit1 = None if time_limit_s is None else max(time_limit_s - build_s, 0.1) * share
+    det1 = None if deterministic_time is None else deterministic_time * share
+    model.maximize(science_expr)
+    solver, status, visits = run(limit1, det1)
+    status_name = solver.status_name(status)
+    solve_s = float(solver.wall_time)
+    work = float(solver.deterministic_time)
+    tie_cost_value = float("nan")
+    if visits is not None:
+        objective = float(solver.objective_value)
+        bound = float(solver.best_objective_bound)
+        # phase 2: keep that priority sum, minimise the tie-break cost
+        if keys and tie_break_share > 0:
+            model.add(science_expr >= int(round(objective)))
+            for key in keys:
+                cost_eff[key] = _element_if_present(model, start[key], pres[key],
+                                                    tie_tables[key], f"tie_{key[0]}_{key[1]}")
+            model.minimize(sum(cost_eff.values()))
+            add_hints(visits)
+            elapsed = time.perf_counter() - t_wall
+            limit2 = None if time_limit_s is None else max(time_limit_s - elapsed, 0.1)
+            det2 = None if deterministic_time is None else deterministic_time - work
+            solver2, status2, visits2 = run(limit2, max(det2, 0.1) if det2 is not None else None)
+            solve_s += float(solver2.wall_time)
+            work += float(solver2.deterministic_time)
+            if visits2 is not None:
+                visits = visits2
+                tie_cost_value = float(solver2.objective_value) / TIE_SCALE
+    else:
+        visits = list(greedy)
+        objective, bound = float("nan"), float("nan")
+        if status_name == "UNKNOWN":
+            status_name = "UNKNOWN (greedy schedule returned)"
+    details = {"formulation": "compact", "num_workers": int(num_workers), "seed": int(seed),
+               "time_limit_s": time_limit_s, "deterministic_time": deterministic_time,
+               "stride": int(stride), "build_s": build_s, "visit_nodes": len(keys),
+               "candidates": int(sum(len(cands[k[0]]) for k in keys)), "arcs": n_arcs,
+               "big_m": int(big_m), "priority_scale": PRIORITY_SCALE,
+               "greedy_hint_priority_sum": float(sum(problem.priority[t] for t, _ in greedy)),
+               "deterministic_work": work, "tie_break_share": tie_break_share,
+               "tie_break_cost": tie_cost_value}
+    science_bound = bound / PRIORITY_SCALE if np.isfinite(bound) and not soft else float("nan")
+    return _finish(problem, visits, status_name, objective, bound, science_bound, t_wall,
+                   solve_s, details)
+
+
+def _element_if_present(model, index, present, table, name):
+    """An IntVar equal to table[index] when ``present``, else 0 (table >= 0)."""
+    hi = int(table.max())
+    value = model.new_int_var(0, hi, name)
+    model.add_element(index, [int(a) for a in table], value)
+    eff = model.new_int_var(0, hi, name + "_eff")
+    model.add(eff == value).only_enforce_if(present)
+    model.add(eff == 0).only_enforce_if(~present)
+    return eff
+
+
+def _finish(problem, visits, status_name, objective, bound, science_bound, t_wall, solve_s,
+            details):
+    gap = abs(bound - objective) / max(abs(bound), 1.0) if np.isfinite(bound) else float("nan")
+    report = SolverReport(method="cp-sat", status=status_name, objective=objective, bound=bound,
+                          gap=gap, science_bound=float(science_bound),
+                          wall_s=time.perf_counter() - t_wall, solve_s=solve_s, details=details)
+    result = build_result(problem, visits, report)
+    if np.isfinite(science_bound) and science_bound > 0:
+        report.details["science_gap"] = float((science_bound - report.science) / science_bound)
+    return result

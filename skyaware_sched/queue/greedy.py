@@ -1,0 +1,140 @@
+"""Greedy baselines (also the CP-SAT warm start).
+
+``rule="priority"`` (default): targets in order of decreasing priority (ties: fewer allowed
+starts first, then input order); each visit of a target goes to its cheapest feasible start
+(lowest tie-break cost = lower contamination, lower airmass; then earliest) that keeps every
+visit already placed valid (overheads to its neighbours, spacing to the target's other visits).
+Nothing already placed is ever moved.
+
+``rule="dispatch"`` (best next slot): a time-forward dispatcher. From the end of the last visit,
+take the target whose next visit can start soonest (ties: higher priority, then lower cost) and
+start it at its cheapest feasible slot within ``lookahead_slots`` of that earliest start; repeat
+until nothing fits.
+"""
+from __future__ import annotations
+
+import bisect
+import time
+
+import numpy as np
+
+from .model import Prepared, candidate_starts, prepare
+from .problem import QueueProblem
+from .result import QueueResult, SolverReport, build_result
+
+
+class _Timeline:
+    """Placed visits sorted by start; checks the overhead rule start_next >= end_prev + T."""
+
+    def __init__(self, prep: Prepared):
+        self.prep = prep
+        self.starts: list[int] = []
+        self.items: list[tuple[int, int]] = []  # (start, target)
+
+    def fits(self, t: int, s: int) -> bool:
+        prep = self.prep
+        if s < prep.lead:
+            return False
+        i = bisect.bisect_left(self.starts, s)
+        if i > 0:
+            ps, pt = self.items[i - 1]
+            if ps + prep.visit_slots[pt] + prep.transition[pt, t] > s:
+                return False
+        if i < len(self.items):
+            ns, nt = self.items[i]
+            if s + prep.visit_slots[t] + prep.transition[t, nt] > ns:
+                return False
+        return True
+
+    def add(self, t: int, s: int):
+        i = bisect.bisect_left(self.starts, s)
+        self.starts.insert(i, s)
+        self.items.insert(i, (s, t))
+
+
+def _spacing_ok(starts_of_target: list[int], s: int, spacing: int) -> bool:
+    return all(abs(s - o) >= max(spacing, 1) for o in starts_of_target)
+
+
+def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: str = "priority",
+                  stride: int = 1, lookahead_slots: int = 0) -> list[tuple[int, int]]:
+    """Visits [(target, start slot)] of the greedy schedule (see module docstring)."""
+    prep = prep or prepare(problem)
+    n = problem.n_targets
+    line = _Timeline(prep)
+    placed: dict[int, list[int]] = {t: [] for t in range(n)}
+    total = np.zeros(n)
+    cap = problem.budget.per_target_total_ms
+    cands = [candidate_starts(prep.allowed[t], stride) for t in range(n)]
+    value = problem.priority[:, None] - prep.penalty  # soft budget: net value of a start
+
+    def ok(t, s):
+        if value[t, s] <= 0:
+            return False
+        if cap is not None and total[t] + prep.accumulated[t, s] > cap + 1e-12:
+            return False
+        return _spacing_ok(placed[t], s, prep.spacing_slots[t]) and line.fits(t, s)
+
+    def place(t, s):
+        line.add(t, s)
+        placed[t].append(s)
+        total[t] += prep.accumulated[t, s]
+
+    if rule == "priority":
+        order = sorted(range(n), key=lambda t: (-problem.priority[t], cands[t].size, t))
+        for t in order:
+            c = cands[t]
+            if c.size == 0:
+                continue
+            ranked = c[np.lexsort((c, prep.tie[t, c] + prep.penalty[t, c]))]
+            for _ in range(problem.visits[t]):
+                for s in ranked:
+                    if ok(t, int(s)):
+                        place(t, int(s))
+                        break
+                else:
+                    break
+    elif rule == "dispatch":
+        now, last = 0, None
+        horizon = problem.n_slots
+        while now < horizon:
+            best = None
+            for t in range(n):
+                if len(placed[t]) >= problem.visits[t]:
+                    continue
+                c = cands[t]
+                earliest = now + (prep.transition[last, t] if last is not None else 0)
+                c = c[c >= max(earliest, prep.lead)]
+                window = []
+                for s in c:
+                    s = int(s)
+                    if window and s > window[0] + lookahead_slots:
+                        break
+                    if ok(t, s):
+                        window.append(s)
+                if not window:
+                    continue
+                s0 = window[0]
+                s = min(window, key=lambda s: (prep.tie[t, s] + prep.penalty[t, s], s))
+                key = (s0, -problem.priority[t], prep.tie[t, s], t)
+                if best is None or key < best[0]:
+                    best = (key, t, s)
+            if best is None:
+                break
+            _, t, s = best
+            place(t, s)
+            now, last = s + int(prep.visit_slots[t]), t
+    else:
+        raise ValueError(f"unknown greedy rule {rule!r}")
+    return sorted(((t, s) for t in placed for s in placed[t]), key=lambda v: v[1])
+
+
+def solve_greedy(problem: QueueProblem, *, rule: str = "priority",
+                 lookahead_slots: int = 0) -> QueueResult:
+    """The greedy baseline as a :class:`QueueResult` (status HEURISTIC)."""
+    t0 = time.perf_counter()
+    visits = greedy_visits(problem, rule=rule, lookahead_slots=lookahead_slots)
+    wall = time.perf_counter() - t0
+    report = SolverReport(method=f"greedy-{rule}", status="HEURISTIC", wall_s=wall,
+                          solve_s=wall)
+    return build_result(problem, visits, report)

@@ -1,0 +1,145 @@
+"""What a scheduler returns: the ordered exposures, the unscheduled targets with reasons, and a
+solver report. Every scheduler (CP-SAT, greedy, astroplan) returns the same structure, built
+from a list of visits ``(target index, start slot)`` by :func:`build_result`."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import astropy.units as u
+import numpy as np
+import pandas as pd
+
+from .problem import (REASON_LOST, REASON_NEVER_UP, REASON_NOT_FOUND, REASON_OVER_BUDGET,
+                      QueueProblem)
+
+EXPOSURE_COLUMNS = ["order", "target", "visit", "exposure", "slot", "start_utc", "end_utc",
+                    "exptime_s", "contamination_ms", "over_budget", "airmass", "priority"]
+
+
+@dataclass
+class SolverReport:
+    """status: OPTIMAL / FEASIBLE / INFEASIBLE / UNKNOWN / MODEL_INVALID (CP-SAT names) or
+    HEURISTIC for greedy / astroplan. objective / bound: the CP-SAT integer objective and its
+    proven upper bound (NaN for heuristics); gap = (bound - objective) / |bound|.
+    science / science_bound: the priority sum of scheduled visits and an upper bound on it
+    derived from ``bound``. wall_s: wall-clock seconds of the whole call (model building
+    included); solve_s: time inside the solver."""
+
+    method: str
+    status: str
+    objective: float = float("nan")
+    bound: float = float("nan")
+    gap: float = float("nan")
+    science: float = 0.0
+    science_bound: float = float("nan")
+    wall_s: float = 0.0
+    solve_s: float = 0.0
+    details: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class QueueResult:
+    """exposures : DataFrame (EXPOSURE_COLUMNS), one row an exposure, in time order.
+    visits : list of (target index, start slot) in time order (what the checker reads).
+    unscheduled : DataFrame (target, reason, visits_requested, visits_scheduled) for targets
+        that got no visit at all; ``targets`` has the same columns for every target.
+    solver : :class:`SolverReport`; metrics : dict from :func:`metrics`."""
+
+    problem: QueueProblem
+    visits: list
+    exposures: pd.DataFrame
+    unscheduled: pd.DataFrame
+    targets: pd.DataFrame
+    solver: SolverReport
+    metrics: dict
+
+    def to_dict(self) -> dict:
+        """JSON-friendly: exposures, unscheduled, solver, metrics."""
+        return {"exposures": self.exposures.to_dict(orient="records"),
+                "unscheduled": self.unscheduled[["target", "reason"]].to_dict(orient="records"),
+                "solver": self.solver.to_dict(), "metrics": dict(self.metrics)}
+
+
+def target_reasons(problem: QueueProblem) -> np.ndarray:
+    """Per target: '' if some visit start is allowed, else never up / never under budget."""
+    up = problem.visit_start_ok(budget=False).any(axis=1)
+    ok = problem.visit_start_ok(budget=True).any(axis=1)
+    return np.where(~up, REASON_NEVER_UP, np.where(~ok, REASON_OVER_BUDGET, ""))
+
+
+def metrics(problem: QueueProblem, visits) -> dict:
+    """Figures compared between schedulers: exposures and visits scheduled, priority sum,
+    exposures whose predicted contamination exceeds the per-exposure budget (NaN = unknown is
+    counted as over), science (shutter-open) hours, overhead + idle hours, the night length and
+    the fraction of the night with the shutter open."""
+    cont = problem.contamination_filled()
+    over = 0
+    n_exp = 0
+    science_s = 0.0
+    limit = problem.budget.per_exposure_ms
+    for t, s in visits:
+        for off in problem.exposure_offsets(t):
+            n_exp += 1
+            science_s += problem.exptime_s[t]
+            slot = s + off
+            if limit is not None and problem.contamination_ms is not None:
+                value = cont[t, slot] if slot < problem.n_slots else np.inf
+                over += int(value > limit)
+    night_s = problem.n_slots * problem.slot_s
+    return {"visits": len(visits), "exposures": n_exp,
+            "priority_sum": float(sum(problem.priority[t] for t, _ in visits)),
+            "over_budget_exposures": over, "science_h": science_s / 3600.0,
+            "night_h": night_s / 3600.0,
+            "night_fraction_used": science_s / night_s if night_s else 0.0}
+
+
+def build_result(problem: QueueProblem, visits, report: SolverReport) -> QueueResult:
+    """Turn visits [(target, start slot)] into a QueueResult."""
+    visits = sorted((int(t), int(s)) for t, s in visits)
+    visits.sort(key=lambda v: v[1])
+    cont = problem.contamination_filled() if problem.contamination_ms is not None else None
+    limit = problem.budget.per_exposure_ms
+    rows = []
+    visit_number = {}
+    for t, s in visits:
+        v = visit_number.get(t, 0)
+        visit_number[t] = v + 1
+        for k, off in enumerate(problem.exposure_offsets(t)):
+            slot = s + int(off)
+            c = float(problem.contamination_ms[t, slot]) if cont is not None else float("nan")
+            rows.append({"target": problem.names[t], "visit": v, "exposure": k, "slot": slot,
+                         "end_s": slot * problem.slot_s + problem.exptime_s[t],
+                         "exptime_s": float(problem.exptime_s[t]), "contamination_ms": c,
+                         "over_budget": bool(limit is not None and cont is not None
+                                             and cont[t, slot] > limit),
+                         "airmass": (float(problem.airmass[t, slot])
+                                     if problem.airmass is not None else float("nan")),
+                         "priority": float(problem.priority[t])})
+    if rows:
+        frame = pd.DataFrame(rows)
+        starts = problem.slot_time(frame["slot"].to_numpy())
+        ends = problem.start + frame["end_s"].to_numpy() * u.s
+        frame["start_utc"] = starts.isot
+        frame["end_utc"] = ends.isot
+        frame["order"] = np.arange(len(frame))
+        frame = frame[EXPOSURE_COLUMNS]
+    else:
+        frame = pd.DataFrame({c: [] for c in EXPOSURE_COLUMNS})
+    base = target_reasons(problem)
+    proven = report.status == "OPTIMAL"
+    summary = []
+    for t in range(problem.n_targets):
+        got = visit_number.get(t, 0)
+        reason = base[t] or ("" if got else (REASON_LOST if proven or report.status ==
+                                             "HEURISTIC" else REASON_NOT_FOUND))
+        summary.append({"target": problem.names[t], "reason": reason if not got else "",
+                        "visits_requested": int(problem.visits[t]), "visits_scheduled": got})
+    targets = pd.DataFrame(summary, columns=["target", "reason", "visits_requested",
+                                             "visits_scheduled"])
+    unscheduled = targets[targets["visits_scheduled"] == 0].reset_index(drop=True)
+    report.science = float(sum(problem.priority[t] for t, _ in visits))
+    return QueueResult(problem=problem, visits=visits, exposures=frame, unscheduled=unscheduled,
+                       targets=targets, solver=report, metrics=metrics(problem, visits))

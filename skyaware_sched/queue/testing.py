@@ -1,0 +1,163 @@
+"""Test and benchmark inputs built from real geometry, with a SYNTHETIC contamination field.
+
+The geometry is real (astropy: target altitudes at the site, the Sun's altitude, the Moon's
+separation, on a real night). The contamination array is NOT physics: it is a smooth made-up
+field (larger near the Moon, at high airmass and in twilight) so that the budget bites
+somewhere; real contamination comes from :mod:`skyaware_sched.forecast`. Until the forecast
+lands, :func:`standard_observability` is the stand-in for its observability columns, using the
+same limits as astroplan's AltitudeConstraint / AirmassConstraint / AtNightConstraint /
+MoonSeparationConstraint.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, time as dtime
+
+import astropy.units as u
+import numpy as np
+from astropy.coordinates import AltAz, SkyCoord, get_body, get_sun
+from astropy.time import Time
+
+from .problem import Budget, Overheads, QueueProblem
+
+
+def night_grid(site, local_date: str, *, sun_alt_max_deg: float = -12.0, slot_s: float = 60.0):
+    """(start Time, n_slots): the slots of the night beginning on ``local_date`` (site's time
+    zone) during which the Sun is below ``sun_alt_max_deg`` (nautical twilight by default)."""
+    noon = datetime.combine(datetime.fromisoformat(local_date).date(), dtime(12, 0),
+                            tzinfo=site.tz)
+    t0 = Time(noon)
+    times = t0 + np.arange(int(86400 / slot_s)) * slot_s * u.s
+    sun_alt = get_sun(times).transform_to(AltAz(obstime=times, location=site.location)).alt.deg
+    dark = np.flatnonzero(sun_alt < sun_alt_max_deg)
+    first, last = dark[0], dark[-1]
+    return times[first], int(last - first + 1)
+
+
+@dataclass
+class Geometry:
+    """Per (target, slot) geometry arrays and per-slot Sun/Moon, at slot starts."""
+
+    times: Time
+    alt_deg: np.ndarray
+    az_deg: np.ndarray
+    airmass: np.ndarray
+    moon_sep_deg: np.ndarray
+    sun_alt_deg: np.ndarray
+    moon_alt_deg: np.ndarray
+
+
+def geometry(coords: SkyCoord, times: Time, location) -> Geometry:
+    frame = AltAz(obstime=times, location=location)
+    aa = coords[:, None].transform_to(AltAz(obstime=times[None, :], location=location))
+    alt = np.asarray(aa.alt.deg)
+    moon = get_body("moon", times, location)
+    # topocentric Moon direction taken as an ICRS direction (aberration ~20", irrelevant here)
+    moon_dir = SkyCoord(ra=moon.ra, dec=moon.dec, frame="icrs")
+    moon_sep = coords[:, None].separation(moon_dir[None, :]).deg
+    sun_alt = get_sun(times).transform_to(frame).alt.deg
+    moon_alt = moon.transform_to(frame).alt.deg
+    with np.errstate(divide="ignore", invalid="ignore"):
+        airmass = np.where(alt > 0, 1.0 / np.sin(np.radians(alt)), np.nan)
+    return Geometry(times=times, alt_deg=alt, az_deg=np.asarray(aa.az.deg), airmass=airmass,
+                    moon_sep_deg=np.asarray(moon_sep), sun_alt_deg=np.asarray(sun_alt),
+                    moon_alt_deg=np.asarray(moon_alt))
+
+
+def standard_observability(geo: Geometry, exposure_slots, *, min_alt_deg: float = 30.0,
+                           max_airmass: float = 2.0, sun_alt_max_deg: float = -12.0,
+                           min_moon_sep_deg: float = 30.0) -> np.ndarray:
+    """bool (n, n_slots): an exposure starting in the slot keeps every limit at every slot
+    boundary it spans (start through end inclusive), so for its whole duration to the slot
+    resolution. exposure_slots: per-target exposure length in slots."""
+    inst = ((geo.alt_deg >= min_alt_deg) & (np.nan_to_num(geo.airmass, nan=99) <= max_airmass)
+            & (geo.sun_alt_deg[None, :] <= sun_alt_max_deg)
+            & (geo.moon_sep_deg >= min_moon_sep_deg))
+    n, m = inst.shape
+    out = np.zeros_like(inst)
+    exposure_slots = np.broadcast_to(np.asarray(exposure_slots, dtype=int), (n,))
+    for t in range(n):
+        ok = inst[t].copy()
+        for d in range(1, int(exposure_slots[t]) + 1):
+            shifted = np.zeros(m, dtype=bool)
+            shifted[: m - d] = inst[t, d:]
+            ok &= shifted
+        out[t] = ok
+    return out
+
+
+def synthetic_contamination(geo: Geometry, seed: int = 0, *, scale_ms: float = 0.05):
+    """SYNTHETIC TEST INPUT, not a prediction: contamination error (m/s) that grows toward the
+    Moon (when it is up), with airmass and in twilight, times a per-target factor drawn
+    log-uniformly in [0.3, 3] (seeded). Roughly half of the observable (target, slot) pairs
+    land under 0.10 m/s."""
+    rng = np.random.default_rng(seed)
+    n = geo.alt_deg.shape[0]
+    star = np.exp(rng.uniform(np.log(0.3), np.log(3.0), n))[:, None]
+    moon_up = np.clip(geo.moon_alt_deg / 10.0, 0.0, 1.0)[None, :]
+    moon = 1.0 + 4.0 * moon_up * np.exp(-((geo.moon_sep_deg - 30.0) / 40.0) ** 2)
+    twilight = 1.0 + 3.0 * np.clip((geo.sun_alt_deg + 18.0) / 6.0, 0.0, 1.0)[None, :]
+    airmass = np.nan_to_num(geo.airmass, nan=5.0)
+    return scale_ms * star * moon * twilight * airmass ** 1.5
+
+
+def random_sky(n: int, seed: int, *, dec_min_deg: float = -30.0, dec_max_deg: float = 80.0):
+    """n positions uniform on the sphere between two declinations (seeded)."""
+    rng = np.random.default_rng(seed)
+    ra = rng.uniform(0.0, 360.0, n)
+    sin_dec = rng.uniform(np.sin(np.radians(dec_min_deg)), np.sin(np.radians(dec_max_deg)), n)
+    return SkyCoord(ra=ra * u.deg, dec=np.degrees(np.arcsin(sin_dec)) * u.deg)
+
+
+def real_night_problem(coords: SkyCoord, names, *, site="kpno", local_date="2027-03-20",
+                       priority=None, exptime_s=1200.0, exposures_per_visit=1, visits=1,
+                       min_spacing_h=0.0, slot_s=60.0, budget: Budget | None = None,
+                       overheads: Overheads | None = None, contamination_seed=0,
+                       keep_visible_only=False, min_alt_deg=None):
+    """A QueueProblem on a real night at a real site: real windows, synthetic contamination.
+
+    Returns (problem, geometry)."""
+    from ..sites import load_site
+
+    site = load_site(site)
+    start, n_slots = night_grid(site, local_date, slot_s=slot_s)
+    times = start + np.arange(n_slots) * slot_s * u.s
+    geo = geometry(coords, times, site.location)
+    n = len(coords)
+    overheads = overheads or Overheads()
+    exptime_s = np.broadcast_to(np.asarray(exptime_s, dtype=float), (n,))
+    exp_slots = np.ceil((exptime_s + overheads.readout_s) / slot_s - 1e-9).astype(int)
+    observable = standard_observability(
+        geo, exp_slots, min_alt_deg=site.min_altitude_deg if min_alt_deg is None else min_alt_deg)
+    contamination = synthetic_contamination(geo, contamination_seed)
+    problem = QueueProblem(start=start, names=names,
+                           priority=np.ones(n) if priority is None else priority,
+                           exptime_s=exptime_s, observable=observable, slot_s=slot_s,
+                           exposures_per_visit=exposures_per_visit, visits=visits,
+                           min_spacing_h=min_spacing_h, contamination_ms=contamination,
+                           airmass=geo.airmass, coords=coords, alt_deg=geo.alt_deg,
+                           az_deg=geo.az_deg, location=site.location,
+                           budget=budget or Budget(), overheads=overheads)
+    if keep_visible_only:
+        problem = problem.subset(observable.any(axis=1))
+    return problem, geo
+
+
+def visible_random_sky(n: int, seed: int, *, site="kpno", local_date="2027-03-20",
+                       min_alt_deg: float | None = None, min_hours: float = 1.0):
+    """n seeded random positions drawn over the sky that is VISIBLE on that night: above the
+    site's altitude limit for at least ``min_hours`` of the dark time (checked every 10 min)."""
+    from ..sites import load_site
+
+    site = load_site(site)
+    min_alt = site.min_altitude_deg if min_alt_deg is None else min_alt_deg
+    start, n_slots = night_grid(site, local_date, slot_s=600.0)
+    times = start + np.arange(n_slots) * 600.0 * u.s
+    lat = site.latitude_deg
+    pool = random_sky(6 * n, seed, dec_min_deg=max(lat - 90.0 + min_alt, -90.0),
+                      dec_max_deg=min(lat + 90.0 - min_alt, 90.0))
+    alt = pool[:, None].transform_to(AltAz(obstime=times[None, :], location=site.location)).alt
+    keep = np.flatnonzero((alt.deg >= min_alt).sum(axis=1) * 600.0 >= min_hours * 3600.0)[:n]
+    if keep.size < n:
+        raise ValueError("not enough visible positions drawn; lower min_hours")
+    return pool[keep]
