@@ -68,6 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `skyaware-sched ... | head`: the reader left; not an error
+        sys.stdout = open(os.devnull, "w")
+        return 0
     except Exception as exc:  # noqa: BLE001 - the CLI boundary
         if args.debug or os.environ.get("SKYAWARE_DEBUG"):
             raise
