@@ -79,6 +79,21 @@ def test_polygon_injection_against_grid_integration(shape):
     assert fibre.injection(psf) == pytest.approx(_grid_injection(psf, fibre), abs=2e-3)
 
 
+def test_racine3_aureole_matches_papers_sky_fibre_leak():
+    """Roy et al. 2020 sect. 3.3: with the star at V = 12 the sky fibre (22" away) receives
+    0.001% extra flux at 17 mag/arcsec^2 and 0.08% at 21.45. Our 3-Moffat at 0.8" seeing
+    (the paper's PSF is not published) must reproduce both within a factor of 2."""
+    m = ForwardModel("neid-hr")
+    leak = m.psf_leak_fraction() * 10 ** (-0.4 * 0.15 * m.airmass)  # star above -> at fibre head
+    for sky, paper in ((17.0, 1e-5), (21.45, 8e-4)):
+        ratio = leak * 10 ** (-0.4 * 12.0) / (10 ** (-0.4 * sky) * m.fibre.area_arcsec2)
+        assert paper / 2 < ratio < paper * 2, (sky, ratio)
+    # the offset-fibre integral against the point estimate I(d) * area
+    psf = phot.make_psf("racine3", 0.8)
+    assert phot.psf_leak_fraction(psf, m.fibre, 22.0) == pytest.approx(
+        psf.intensity(22.0) * m.fibre.area_arcsec2, rel=2e-3)
+
+
 def test_fibre_geometry():
     octo = phot.FibreShape("octagon", 1.0, "flat_to_flat")
     assert octo.area_arcsec2 == pytest.approx(2 * (np.sqrt(2) - 1))

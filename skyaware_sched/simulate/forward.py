@@ -244,12 +244,9 @@ class ForwardModel:
         for i in range(0, dv.size, step):
             absorption = self._operator.absorption(dv[i:i + step])
             block = out[i:i + step]
-            if block.dtype == absorption.dtype:
-                np.take(absorption, index, axis=1, out=block)
-            else:
-                block[...] = absorption[:, index]
-            np.subtract(1.0, block, out=block)
-            np.multiply(block, continuum[None], out=block)
+            tmp = np.take(absorption, index, axis=1)  # float64 (n_chunk, n_orders, n_pix)
+            np.subtract(1.0, tmp, out=tmp)
+            np.multiply(tmp, continuum[None], out=block, casting="same_kind")
         return out
 
     def sky_template(self, dv_kms, *, chunk: int | None = None) -> np.ndarray:
@@ -334,6 +331,7 @@ class ForwardModel:
                       "area_arcsec2": self.fibre.area_arcsec2},
             "injection_at_5500A": float(self.fibre.injection(
                 phot.make_psf(self.psf_model, self.seeing_arcsec))),
+            "psf_leak_to_sky_fibre_at_5500A": self.psf_leak_fraction(),
             "exptime_s": self.exptime_s,
             "read_noise_var_e2": self.read_noise_var,
             "read_noise_model": (f"{inst.read_noise_e} e- per detector pixel x "
@@ -351,9 +349,23 @@ class ForwardModel:
             "dtype": str(self.dtype),
         }
 
+    def psf_leak_fraction(self, separation_arcsec: float | None = None,
+                          wave_A: float = 5500.0) -> float:
+        """Fraction of the star's flux (above the atmosphere: multiply by the extinction)
+        that the seeing PSF puts on a fibre ``separation_arcsec`` away (default: the sky
+        fibre's separation) at ``wave_A``: the fibre-head part of the star's leak into the
+        sky fibre (Roy et al. 2020 sect. 3.3). 0 without a sky fibre."""
+        sep = self.instrument.sky_fibre_separation_arcsec if separation_arcsec is None \
+            else float(separation_arcsec)
+        if sep <= 0:
+            return 0.0
+        psf = phot.make_psf(self.psf_model, float(phot.seeing_fwhm(wave_A, self.seeing_arcsec)))
+        return phot.psf_leak_fraction(psf, self.fibre, sep)
+
     def snr_per_pixel(self, vmag: float, wave_A: float = 5500.0, exptime_s: float | None = None):
-        """Star S/N per extracted pixel at the blaze peak nearest ``wave_A`` (photon + read
-        noise), and the electrons there; a quick exposure-time check."""
+        """Star continuum S/N per extracted pixel at ``wave_A`` in the order whose blaze
+        peak is nearest (photon + read noise), and the electrons there; a quick
+        exposure-time check."""
         t = self.exptime_s if exptime_s is None else float(exptime_s)
         o = int(np.argmin(np.abs(self.format.blaze_wave - wave_A)))
         j = int(np.argmin(np.abs(self.wave[o] - wave_A)))

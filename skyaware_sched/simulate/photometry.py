@@ -201,12 +201,16 @@ def _moffat_alphas(fwhm, components):
 
 
 # Racine (1996, PASP 108, 699) represents seeing-limited stellar images by a sum of Moffat
-# functions: a beta ~ 7 core and a beta ~ 2 aureole carrying ~10-20% of the light (his
-# fits to CFHT images). Roy et al. (2020) fitted three Moffats to a median WIYN pODI r-band
-# PSF that is not published. This 3-Moffat stand-in keeps Racine's form: core (beta 7),
-# intermediate (beta 3.5, 1.6x wider) and aureole (beta 2, 3x wider) holding 70/20/10% of
-# the flux [R: the weights and widths are representative values, not a fit to WIYN data].
-RACINE3_COMPONENTS = ((0.70, 7.0, 1.0), (0.20, 3.5, 1.6), (0.10, 2.0, 3.0))
+# functions: a steep (beta ~ 7) core plus shallower components that carry a few per cent
+# of the light out to large radii (the aureole) [R: recalled, the paper was not at hand].
+# Roy et al. (2020) fitted three Moffats to a median WIYN pODI r-band PSF that is not
+# published. This 3-Moffat stand-in keeps that form -- core (beta 7, 80%), intermediate
+# (beta 3.5, 1.6x wider, 17%), aureole (beta 2.5, 3x wider, 3%) -- with the aureole set by
+# a number the paper does give (sect. 3.3): the star light reaching the sky fibre 22" away
+# is 0.001% of the sky for V = 12 and 17 mag/arcsec^2 and 0.08% for 21.45 mag/arcsec^2,
+# i.e. ~8e-8 of the star's flux in a 0.92" fibre 22" away. This PSF gives 8.9e-8 at 0.8"
+# seeing (tests/test_sim_forward_photometry.py); a single beta = 4.765 Moffat gives 1e-13.
+RACINE3_COMPONENTS = ((0.80, 7.0, 1.0), (0.17, 3.5, 1.6), (0.03, 2.5, 3.0))
 PSF_MODELS = {"moffat": ((1.0, 4.765, 1.0),), "racine3": RACINE3_COMPONENTS}
 
 
@@ -280,6 +284,22 @@ class FibreShape:
         theta = 0.5 * sector * (x + 1.0)
         ee = psf.encircled_energy(self.boundary_radius(theta))
         return float(0.5 * np.sum(w * ee))  # mean over one sector = mean over the polygon
+
+
+def psf_leak_fraction(psf: MoffatPSF, fibre: FibreShape, separation_arcsec: float,
+                      n: int = 24) -> float:
+    """Fraction of a star's flux falling on a fibre whose centre is ``separation_arcsec``
+    from the star (e.g. the sky fibre 22" away): the PSF averaged over the fibre face
+    (Gauss-Legendre over its bounding square, points outside the polygon dropped) times
+    the face's area."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    half = fibre.apothem_arcsec / (np.cos(np.pi / fibre.n_sides) if fibre.n_sides else 1.0)
+    xx, yy = np.meshgrid(half * x, half * x)
+    ww = np.outer(w, w) * half * half
+    r = np.hypot(xx, yy)
+    inside = r <= fibre.boundary_radius(np.arctan2(yy, xx))
+    intensity = psf.intensity(np.hypot(xx + separation_arcsec, yy))
+    return float(np.sum(ww[inside] * intensity[inside]) / np.sum(ww[inside]) * fibre.area_arcsec2)
 
 
 def seeing_fwhm(wave, seeing_arcsec: float) -> np.ndarray:
