@@ -61,6 +61,28 @@ def test_fourier_shift_matches_directly_shifted_spectrum(mini, mini_inst):
         assert err < 1e-9 * s0.max()
 
 
+def test_fourier_shift_exact_at_coarse_sampling():
+    """HARPS samples the LSF with 3.4 px per FWHM: the aliased band must be folded too."""
+    inst = dataclasses.replace(load_instrument("harps"), wave_min_A=5000.0, wave_max_A=5200.0,
+                               n_orders=3)
+    m = ForwardModel(inst)
+    s0 = m.star_template()
+    direct = ForwardModel(inst, spectrum=DopplerShiftedSpectrum(base=default_spectrum(), v_kms=1.0))
+    shifted = m.star_shifted_template(1000.0)
+    assert np.abs(shifted - direct.star_template()).max() < 1e-9 * s0.max()
+
+
+def test_metadata_is_json(mini):
+    import json
+
+    from skyaware_sched.cli._common import dumps
+
+    data = json.loads(dumps(mini.metadata))
+    assert data["instrument"]["id"] == "neid-hr-mini"
+    assert data["read_noise_var_e2"] == 80.0
+    assert data["fibre"]["size_definition"] == "flat_to_flat"
+
+
 def test_sky_lines_sit_at_plus_dv(mini, mini_inst):
     """DESIGN.md sign convention: the contaminant's lines are at +dv (redshifted for dv > 0)."""
     direct = ForwardModel(mini_inst, spectrum=DopplerShiftedSpectrum(base=default_spectrum(), v_kms=4.0))

@@ -12,10 +12,9 @@ Convolution and binning are exact linear operators applied in Fourier space
 over the pixel, i.e. the spectrum convolved with K = Gaussian(sigma = FWHM/2.3548) (x)
 box(pixel), whose transform is exp(-2 pi^2 sigma^2 f^2) sinc(f * pixel). A velocity shift
 is the phase factor exp(-2 pi i f dv), exact for a band-limited high-resolution spectrum
-(no interpolation of the spectrum). Because K's transform is < 3e-10 beyond the pixel
-Nyquist frequency for >= 4 px per FWHM, the binned spectrum is obtained from the transform's
-low frequencies (the band just above the pixel Nyquist folded back: exact decimation) by an
-inverse transform at pixel spacing.
+(no interpolation of the spectrum). The binned spectrum is obtained from the transform's
+frequencies up to where K's transform falls below 1e-17, all those above the pixel Nyquist
+frequency folded back (exact decimation), by an inverse transform at pixel spacing.
 
 Orders follow the grating equation m * lambda_c = G (Littrow): order m is centred on
 lambda_c = G/m, its free spectral range is lambda_c/m. The blaze is the scalar-theory
@@ -196,10 +195,13 @@ class BinnedSpectrumOperator:
         from scipy.fft import rfft
 
         spec = rfft(absorption)
-        # keep frequencies up to 0.65 cycles/pixel: above that the LSF (x) pixel transform is
-        # < 1e-16 (>= 4 px per FWHM). The band between the pixel Nyquist (0.5) and 0.65 is
-        # folded back (exact decimation), so the binned values carry no truncation error.
-        n_keep = min(int(np.ceil(0.65 * n_pix_ext)) + 1, spec.size)
+        # keep the frequencies where the LSF (x) pixel transform exceeds 1e-17 (0.66
+        # cycles/pixel at 5 px per FWHM, 1.0 at 3.3 px); everything above the pixel Nyquist
+        # frequency is folded back (exact decimation), so the binned values carry no
+        # truncation or aliasing error beyond 1e-17 of the absorption.
+        sigma_px = fmt.sigma_kms / px
+        f_max_px = np.sqrt(np.log(1e17) / (2.0 * np.pi ** 2 * sigma_px ** 2))
+        n_keep = min(int(np.ceil(f_max_px * n_pix_ext)) + 1, spec.size)
         freq = np.arange(n_keep) / (n_hr * h)  # cycles per km/s
         self.freq = freq
         self._spec = spec[:n_keep] * lsf_pixel_transform(freq, fmt.sigma_kms, px)
@@ -224,12 +226,18 @@ class BinnedSpectrumOperator:
         coeffs.real = np.cos(arg)
         coeffs.imag = np.sin(arg)
         coeffs *= self._spec[None, :]
-        # fold frequencies above the pixel Nyquist: X_d[q] += conj(X[N_d - q])
-        n_d, n_half = self.n_pix_ext, self._n_half
+        # exact decimation: X_d[q] = sum_{l>=0} X[q + l N_d] + sum_{l>=1} conj(X[l N_d - q])
+        n_d, n_half, n_keep = self.n_pix_ext, self._n_half, coeffs.shape[1]
         folded = coeffs[:, :n_half].copy()
-        q0 = n_d - (coeffs.shape[1] - 1)  # smallest q whose alias N_d - q is kept
-        q = np.arange(max(q0, 0), n_half)
-        folded[:, q] += np.conj(coeffs[:, n_d - q])
+        for l in range(1, n_keep // n_d + 2):
+            lo = l * n_d
+            if lo < n_keep:  # direct terms q + l N_d
+                seg = coeffs[:, lo:min(lo + n_half, n_keep)]
+                folded[:, :seg.shape[1]] += seg
+            q_min = max(0, l * n_d - (n_keep - 1))  # conjugate terms l N_d - q < n_keep
+            if q_min < n_half:
+                q = np.arange(q_min, n_half)
+                folded[:, q] += np.conj(coeffs[:, l * n_d - q])
         binned = irfft(folded, n=self.n_pix_ext, axis=1)
         binned *= self._scale
         return binned[:, self.margin_px:self.margin_px + self.fmt.n_global]
