@@ -73,6 +73,13 @@ SOLAR_COMPONENTS = {"moon": "moon", "twilight": "sun", "zodiacal": "zodiacal"}
 UNKNOWN_RV_SPAN_KMS = 30.0
 #: a component fainter than this (V mag/arcsec^2) contributes nothing
 _ABSENT_SB = 30.0
+#: the arrays every Forecast carries (an empty forecast has them too)
+_FLOAT_ARRAYS = ("altitude_deg", "altitude_end_deg", "airmass", "azimuth_deg", "moon_sep_deg",
+                 "vmag_eff", "sky_total_sb", "sky_solar_sb", "sky_moon_sb", "sky_twilight_sb",
+                 "sky_zodiacal_sb", "dv_moon_kms", "dv_twilight_kms", "dv_zodiacal_kms",
+                 "dv_kms", "bias_ms", "sigma_ms", "total_ms", "floor_ms", "visit_total_ms")
+_BOOL_ARRAYS = ("unsafe", "observable", "under_budget", "feasible")
+_PER_TIME = ("sun_alt_deg", "moon_alt_deg", "moon_illumination")
 
 
 @dataclass(frozen=True)
@@ -378,10 +385,9 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     if n_t == 0 or n_slots == 0:
         if segments:
             forecast.starts = _SampleGrid(segments, np.array([60.0]), sample_step_s).starts
-        forecast.arrays = {k: np.zeros((n_t, n_slots)) for k in
-                           ("bias_ms", "sigma_ms", "total_ms", "visit_total_ms", "floor_ms")}
-        forecast.arrays.update({k: np.zeros((n_t, n_slots), bool)
-                                for k in ("observable", "under_budget", "feasible", "unsafe")})
+        forecast.arrays = {k: np.full((n_t, n_slots), np.nan) for k in _FLOAT_ARRAYS}
+        forecast.arrays.update({k: np.zeros((n_t, n_slots), bool) for k in _BOOL_ARRAYS})
+        forecast.per_time = {k: np.full(n_slots, np.nan) for k in _PER_TIME}
         return forecast
     sg = _SampleGrid(segments, block_s, sample_step_s)
     forecast.starts = sg.starts

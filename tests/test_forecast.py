@@ -191,3 +191,11 @@ def test_segments_equal_separate_runs(targets, table):
     single = forecast_exposures(targets, [a[5:6]], "kpno", table=table, exptime_s=600.0,
                                 sample_step_s=20 * 60.0)
     np.testing.assert_allclose(single.bias_ms[:, 0], one.bias_ms[:, 5], rtol=1e-5)
+
+
+def test_every_forecast_carries_the_same_arrays(fc, targets, slots, table):
+    from skyaware_sched.forecast import _BOOL_ARRAYS, _FLOAT_ARRAYS, _PER_TIME
+
+    empty = forecast_exposures(targets[[]], slots, "kpno", table=table)
+    assert set(fc.arrays) == set(_FLOAT_ARRAYS) | set(_BOOL_ARRAYS) == set(empty.arrays)
+    assert set(fc.per_time) == set(_PER_TIME) == set(empty.per_time)

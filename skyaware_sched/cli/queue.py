@@ -1,0 +1,93 @@
+"""``skyaware-sched queue``: the night's optimised queue under a contamination budget."""
+from __future__ import annotations
+
+
+def register(sub):
+    p = sub.add_parser("queue", help="plan one night's queue under a contamination budget",
+                       description="Forecast the solar contamination of every exposure and "
+                                   "optimise the night with OR-Tools CP-SAT; compare with "
+                                   "greedy and astroplan baselines.")
+    p.add_argument("--targets", default="demo",
+                   help="target list (CSV/ECSV; TTP and KPF-CC names accepted) or 'demo'")
+    p.add_argument("--instrument", default="neid-hr", help="instrument id or TOML path")
+    p.add_argument("--site", default=None, help="site id or TOML path (default: the "
+                                                "instrument's site)")
+    p.add_argument("--night", required=True,
+                   help="local date on which the night begins, YYYY-MM-DD")
+    p.add_argument("--budget", type=float, default=0.10,
+                   help="contamination budget per exposure, m/s (default 0.10)")
+    p.add_argument("--method", default="none",
+                   help="correction method: none, ccf_subtraction, model_subtraction, broadband")
+    p.add_argument("--time-limit", type=float, default=30.0, help="CP-SAT time limit, s")
+    p.add_argument("--seed", type=int, default=0, help="CP-SAT random seed")
+    p.add_argument("--workers", type=int, default=2, help="CP-SAT workers")
+    p.add_argument("--deterministic-time", type=float, default=None,
+                   help="CP-SAT deterministic time limit (reproducible runs)")
+    p.add_argument("--step", type=float, default=1.0, help="slot resolution, minutes")
+    p.add_argument("--slews", action="store_true",
+                   help="sequence-dependent slews instead of a fixed overhead per visit")
+    p.add_argument("--acquisition", type=float, default=300.0,
+                   help="fixed overhead per visit, s (without --slews)")
+    p.add_argument("--no-baselines", action="store_true", help="skip greedy and astroplan")
+    p.add_argument("--seeing", type=float, default=None, help="measured seeing, arcsec")
+    p.add_argument("--transparency", type=float, default=1.0, help="measured transparency 0-1")
+    p.add_argument("--now", default=None, help="re-plan from this UTC time on")
+    p.add_argument("--observed", default=None,
+                   help="targets already observed tonight: NAME[:VISITS],NAME...")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--json", action="store_true", help="print queue.json instead of the table")
+    p.set_defaults(func=run)
+
+
+def parse_observed(text: str | None) -> dict:
+    """``"HD 1:2,HD 2"`` -> {"HD 1": 2, "HD 2": 1}."""
+    from ..errors import InputError
+
+    out = {}
+    for item in (text or "").split(","):
+        item = item.strip()
+        if not item:
+            continue
+        name, _, count = item.rpartition(":") if ":" in item else (item, "", "1")
+        try:
+            out[name.strip()] = int(count)
+        except ValueError:
+            raise InputError(f"cannot read visits in {item!r} (expected NAME:VISITS)",
+                             field="--observed") from None
+    return out
+
+
+def run(args):
+    import astropy.units as u
+
+    from ..errors import InputError
+    from ..forecast import Conditions
+    from ..nightly import plan_night, summary_text, write_outputs
+    from ..targets import demo_targets, read_targets
+    from ._common import dumps
+
+    if not args.budget > 0:
+        raise InputError(f"must be > 0 m/s, got {args.budget}", field="--budget")
+    if not args.step > 0:
+        raise InputError(f"must be > 0 minutes, got {args.step}", field="--step")
+    if not args.time_limit > 0:
+        raise InputError(f"must be > 0 s, got {args.time_limit}", field="--time-limit")
+    targets = demo_targets() if args.targets == "demo" else read_targets(args.targets)
+    conditions = Conditions(seeing_arcsec=args.seeing, transparency=args.transparency)
+    plan = plan_night(targets, args.night, site=args.site, instrument=args.instrument,
+                      method=args.method, budget=args.budget * u.m / u.s,
+                      time_limit_s=args.time_limit, seed=args.seed, num_workers=args.workers,
+                      deterministic_time=args.deterministic_time, step=args.step * u.min,
+                      slews=args.slews, acquisition_s=args.acquisition,
+                      baselines=() if args.no_baselines else ("greedy", "astroplan"),
+                      conditions=conditions, now=args.now,
+                      observed=parse_observed(args.observed))
+    paths = write_outputs(plan, args.out)
+    if args.json:
+        print(dumps(plan.to_json_dict()))
+    else:
+        print(summary_text(plan))
+        print()
+        for name, path in paths.items():
+            print(f"wrote {path}")
+    return 0

@@ -1,0 +1,278 @@
+"""The main job: plan one night's queue under a contamination budget.
+
+:func:`plan_night` chains the pieces of the map (DESIGN.md): the night's slot grid at the
+site, the contamination forecast for every (target, exposure start)
+(:mod:`skyaware_sched.forecast`), the physics-free queue problem, the CP-SAT optimiser and,
+in the same run, the baselines (greedy, and astroplan's PriorityScheduler with the usual
+Moon-distance rule, which does not see the contamination). :func:`write_outputs` writes
+``queue.csv``, ``queue.json`` and the night plot atomically; :func:`summary_text` is the
+table the CLI prints. The CLI, ``make demo`` and the Streamlit planner all call these.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import astropy.units as u
+import numpy as np
+import pandas as pd
+
+from .errors import InputError
+from .forecast import Conditions, Forecast, ObservingLimits, forecast_exposures, night_slots
+from .sites import load_site
+
+__all__ = ["NightPlan", "plan_night", "write_outputs", "summary_text", "exposure_table",
+           "ASTROPLAN_MOON_SEPARATION_DEG"]
+
+#: the Moon-distance rule of the conventional (astroplan) baseline, deg
+ASTROPLAN_MOON_SEPARATION_DEG = 30.0
+REASON_ALREADY_OBSERVED = "already observed tonight"
+
+
+@dataclass
+class NightPlan:
+    """A planned night: the forecast, the queue problem, the optimised result, baselines."""
+
+    night: str
+    site_id: str
+    instrument: str
+    method: str
+    budget_ms: float
+    forecast: Forecast
+    problem: object
+    result: object
+    baselines: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+    forecast_s: float = 0.0
+
+    @property
+    def exposures(self) -> pd.DataFrame:
+        return exposure_table(self, self.result)
+
+    def to_json_dict(self) -> dict:
+        """The content of ``queue.json``."""
+        solver = self.result.solver
+        out = {
+            "night": self.night, "site": self.site_id, "instrument": self.instrument,
+            "method": self.method, "budget_ms": self.budget_ms,
+            "exposures": exposure_table(self, self.result).to_dict(orient="records"),
+            "unscheduled": self.result.unscheduled[["target", "reason"]].to_dict(
+                orient="records"),
+            "solver": {"status": solver.status, "objective": solver.objective,
+                       "bound": solver.bound, "gap": solver.gap, "wall_s": solver.wall_s,
+                       "science": solver.science, "science_bound": solver.science_bound},
+            "baselines": {name: _baseline_summary(res) for name, res in self.baselines.items()},
+            "forecast_s": self.forecast_s,
+            "notes": list(self.notes),
+        }
+        out["baselines"]["cpsat"] = _baseline_summary(self.result)
+        return out
+
+
+def _baseline_summary(res) -> dict:
+    m = dict(res.metrics)
+    return {"method": res.solver.method, "status": res.solver.status,
+            "exposures": m.get("exposures", 0), "visits": m.get("visits", 0),
+            "priority_sum": m.get("priority_sum", 0.0),
+            "over_budget_exposures": m.get("over_budget_exposures", 0),
+            "science_h": m.get("science_h", 0.0),
+            "night_fraction_used": m.get("night_fraction_used", 0.0),
+            "wall_s": res.solver.wall_s,
+            "violations": _count(res.solver.details.get("violations", 0))}
+
+
+def _count(value) -> int:
+    return len(value) if isinstance(value, (list, tuple)) else int(value or 0)
+
+
+def exposure_table(plan: NightPlan, result) -> pd.DataFrame:
+    """The exposures of ``result`` with the forecast at each (target, slot) joined on."""
+    ex = result.exposures
+    columns = ["target", "start_utc", "end_utc", "exptime_s", "altitude_deg", "airmass",
+               "moon_sep_deg", "sky_solar_sb", "dv_kms", "bias_ms", "sigma_ms", "total_ms",
+               "floor_ms", "over_budget", "priority", "visit", "exposure"]
+    if ex is None or not len(ex):
+        return pd.DataFrame(columns=columns)
+    fc = plan.forecast
+    names = list(np.asarray(fc.targets.names))
+    ti = np.array([names.index(t) for t in ex["target"]])
+    si = np.clip(ex["slot"].to_numpy(dtype=int), 0, fc.shape[1] - 1)
+    out = pd.DataFrame({"target": ex["target"].to_numpy(), "start_utc": ex["start_utc"],
+                        "end_utc": ex["end_utc"], "exptime_s": ex["exptime_s"]})
+    for key in ("altitude_deg", "airmass", "moon_sep_deg", "sky_solar_sb", "dv_kms", "bias_ms",
+                "sigma_ms", "total_ms", "floor_ms"):
+        out[key] = np.asarray(getattr(fc, key))[ti, si]
+    out["over_budget"] = out["total_ms"] > plan.budget_ms
+    for key in ("priority", "visit", "exposure"):
+        out[key] = ex[key].to_numpy()
+    return out
+
+
+def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
+               method: str = "none", budget=10 * u.cm / u.s, time_limit_s: float = 30.0,
+               seed: int = 0, num_workers: int = 2, deterministic_time: float | None = None,
+               step=1 * u.min, slews: bool = False, acquisition_s: float = 300.0,
+               baselines=("greedy", "astroplan"), conditions: Conditions | None = None,
+               limits: ObservingLimits | None = None, now=None, observed=None,
+               exposures_per_visit=1, table=None) -> NightPlan:
+    """Plan the night that begins on local date ``night``.
+
+    Parameters
+    ----------
+    targets : TargetList
+    night : local date (str ``YYYY-MM-DD`` or ``datetime.date``) on which the night begins
+    site : default the instrument's site
+    budget : Quantity (velocity); per-exposure contamination budget (hard constraint)
+    time_limit_s, seed, num_workers, deterministic_time : CP-SAT controls (a deterministic
+        time limit makes the result reproducible for a fixed seed and worker count)
+    step : slot resolution (1 minute by default)
+    slews : sequence-dependent slews (``Overheads.wiyn_like``) instead of a fixed
+        ``acquisition_s`` per visit
+    baselines : any of ``"greedy"``, ``"astroplan"``
+    conditions, limits : measured conditions and observability limits (forecast)
+    now : re-plan from this time on (slots before it are dropped)
+    observed : {target name: visits already done tonight}; those visits are removed
+    """
+    from .instruments import load_instrument
+    from .queue import Budget, Overheads, QueueProblem, solve_astroplan, solve_cpsat, \
+        solve_greedy
+    from .queue.astroplan_baseline import standard_constraints
+
+    inst = load_instrument(instrument)
+    site = load_site(site if site is not None else inst.site)
+    budget_ms = float(u.Quantity(budget, u.m / u.s).value)
+    limits = limits or ObservingLimits()
+    unknown = set(baselines) - {"greedy", "astroplan"}
+    if unknown:
+        raise InputError(f"unknown baseline(s) {', '.join(sorted(unknown))}; expected greedy, "
+                         "astroplan", field="baselines")
+    notes = []
+    slots = night_slots(night, site, step=step,
+                        sun_altitude_deg=limits.sun_max_altitude_deg)
+    if now is not None:
+        from .times import parse_time
+
+        now = parse_time(now, field="now")
+        slots = slots[slots >= now]
+        if not len(slots):
+            raise InputError(f"'now' ({now.isot}) is after the end of the night of {night}",
+                             field="now")
+        notes.append(f"re-planned from {now.isot[:16]} UTC")
+
+    visits = np.asarray(targets.visits, dtype=int).copy()
+    done_reason = {}
+    if observed:
+        names = list(np.asarray(targets.names))
+        for name, count in dict(observed).items():
+            if name not in names:
+                raise InputError(f"observed target {name!r} is not in the target list",
+                                 field="observed")
+            i = names.index(name)
+            visits[i] = max(0, visits[i] - int(count))
+            if visits[i] == 0:
+                done_reason[name] = REASON_ALREADY_OBSERVED
+        notes.append("removed already observed visits: " +
+                     ", ".join(f"{k} x{v}" for k, v in dict(observed).items()))
+    keep = visits > 0
+    active = targets[np.flatnonzero(keep)]
+    visits = visits[keep]
+
+    t0 = time.perf_counter()
+    fc = forecast_exposures(active, slots, site, instrument=inst.id, method=method,
+                            budget=budget_ms * u.m / u.s, limits=limits, conditions=conditions,
+                            table=table)
+    forecast_s = time.perf_counter() - t0
+    overheads = Overheads.wiyn_like() if slews else Overheads.fixed(acquisition_s=acquisition_s)
+    problem = QueueProblem(
+        start=slots[0], slot_s=float(u.Quantity(step, u.s).value), names=active.names,
+        priority=active.priority, exptime_s=fc.exptime_s,
+        exposures_per_visit=exposures_per_visit, visits=visits,
+        min_spacing_h=np.nan_to_num(active.min_separation_h, nan=0.0),
+        observable=fc.observable, contamination_ms=np.where(fc.unsafe, np.inf, fc.total_ms),
+        airmass=fc.airmass, alt_deg=fc.altitude_deg, az_deg=fc.azimuth_deg,
+        coords=active.coords, location=site.location,
+        budget=Budget(per_exposure_ms=budget_ms), overheads=overheads)
+
+    result = solve_cpsat(problem, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
+                         deterministic_time=deterministic_time)
+    done = {}
+    if "greedy" in baselines:
+        done["greedy"] = solve_greedy(problem)
+    if "astroplan" in baselines:
+        done["astroplan"] = solve_astroplan(
+            problem, site.observer(), constraints=standard_constraints(
+                min_altitude_deg=limits.min_altitude_deg or site.min_altitude_deg,
+                max_airmass=limits.max_airmass or 100.0,
+                max_solar_altitude_deg=limits.sun_max_altitude_deg,
+                min_moon_separation_deg=ASTROPLAN_MOON_SEPARATION_DEG))
+    if done_reason:
+        extra = pd.DataFrame([{"target": k, "reason": v} for k, v in done_reason.items()])
+        result.unscheduled = pd.concat([result.unscheduled, extra], ignore_index=True)
+    return NightPlan(night=str(night), site_id=site.id, instrument=inst.id, method=method,
+                     budget_ms=budget_ms, forecast=fc, problem=problem, result=result,
+                     baselines=done, notes=notes, forecast_s=forecast_s)
+
+
+def summary_text(plan: NightPlan) -> str:
+    """The table the CLI prints: the queue, then the comparison with the baselines."""
+    ex = exposure_table(plan, plan.result)
+    lines = [f"Night of {plan.night} at {plan.site_id}: {plan.instrument}, method "
+             f"{plan.method}, budget {plan.budget_ms * 100:.1f} cm/s per exposure"]
+    lines += [f"  note: {n}" for n in plan.notes]
+    lines.append("")
+    lines.append(f"{'start UTC':<17} {'target':<14} {'exp s':>6} {'alt':>5} {'X':>5} "
+                 f"{'moon':>5} {'sky':>6} {'dv':>6} {'bias':>7} {'sigma':>6} {'total':>6}")
+    lines.append(f"{'':<17} {'':<14} {'':>6} {'deg':>5} {'':>5} {'deg':>5} "
+                 f"{'mag':>6} {'km/s':>6} {'cm/s':>7} {'cm/s':>6} {'cm/s':>6}")
+    for _, r in ex.iterrows():
+        lines.append(f"{str(r['start_utc'])[:16]:<17} {str(r['target'])[:14]:<14} "
+                     f"{r['exptime_s']:6.0f} {r['altitude_deg']:5.1f} {r['airmass']:5.2f} "
+                     f"{r['moon_sep_deg']:5.0f} {_fmt(r['sky_solar_sb'], 6, 2)} "
+                     f"{_fmt(r['dv_kms'], 6, 1)} {r['bias_ms'] * 100:7.2f} "
+                     f"{r['sigma_ms'] * 100:6.2f} {r['total_ms'] * 100:6.2f}")
+    if not len(ex):
+        lines.append("  (no exposures)")
+    un = plan.result.unscheduled
+    if len(un):
+        lines.append("")
+        lines.append("Not scheduled:")
+        for _, r in un.iterrows():
+            lines.append(f"  {r['target']:<16} {r['reason']}")
+    s = plan.result.solver
+    lines.append("")
+    lines.append(f"CP-SAT: {s.status}, objective {s.objective:.6g}, bound {s.bound:.6g}, "
+                 f"gap {100 * s.gap:.2f}%, {s.wall_s:.1f} s (forecast {plan.forecast_s:.1f} s)")
+    lines.append("")
+    lines.append(f"{'scheduler':<22} {'exposures':>9} {'priority':>9} {'over budget':>11} "
+                 f"{'science h':>9} {'night used':>10} {'wall s':>7}")
+    rows = [("skyaware CP-SAT", plan.result)] + [
+        ({"greedy": "greedy (same forecast)",
+          "astroplan": f"astroplan (Moon > {ASTROPLAN_MOON_SEPARATION_DEG:.0f} deg)"}[k], v)
+        for k, v in plan.baselines.items()]
+    for label, res in rows:
+        b = _baseline_summary(res)
+        lines.append(f"{label:<22} {b['exposures']:>9d} {b['priority_sum']:>9.1f} "
+                     f"{b['over_budget_exposures']:>11d} {b['science_h']:>9.2f} "
+                     f"{100 * b['night_fraction_used']:>9.0f}% {b['wall_s']:>7.1f}")
+    return "\n".join(lines)
+
+
+def _fmt(value, width, prec):
+    return f"{value:{width}.{prec}f}" if np.isfinite(value) else f"{'-':>{width}}"
+
+
+def write_outputs(plan: NightPlan, out_dir) -> dict:
+    """Write ``queue.csv``, ``queue.json`` and ``night.png`` into ``out_dir`` atomically."""
+    from .cli._common import atomic_output_dir, dumps
+    from .nightplot import plot_night
+
+    out_dir = Path(out_dir)
+    ex = exposure_table(plan, plan.result)
+    with atomic_output_dir(out_dir) as tmp:
+        ex.to_csv(tmp / "queue.csv", index=False)
+        (tmp / "queue.json").write_text(dumps(plan.to_json_dict()))
+        plot_night(plan.forecast, ex, tmp / "night.png",
+                   title=f"{plan.instrument} at {plan.site_id}, night of {plan.night}: "
+                         f"method {plan.method}, budget {plan.budget_ms * 100:.0f} cm/s")
+    return {name: out_dir / name for name in ("queue.csv", "queue.json", "night.png")}

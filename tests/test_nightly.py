@@ -1,0 +1,127 @@
+"""The nightly job end to end: forecast -> CP-SAT queue -> outputs, and the queue CLI.
+
+Contamination comes from the ANALYTIC test table of test_tables.py (peak-pulling law), so
+these tests do not depend on the shipped simulator tables.
+"""
+from __future__ import annotations
+
+import json
+
+import astropy.units as u
+import numpy as np
+import pytest
+
+from skyaware_sched import InputError
+from skyaware_sched.cli import main
+from skyaware_sched.nightly import plan_night, summary_text, write_outputs
+from skyaware_sched.queue import check_result
+from skyaware_sched.tables import ErrorTable
+from skyaware_sched.targets import demo_targets
+from test_tables import make_analytic
+
+NIGHT = "2027-03-20"
+REQUIRED_EXPOSURE_KEYS = {"target", "start_utc", "end_utc", "exptime_s", "altitude_deg",
+                          "airmass", "moon_sep_deg", "sky_solar_sb", "dv_kms", "bias_ms",
+                          "sigma_ms", "total_ms"}
+
+
+@pytest.fixture(scope="module")
+def table():
+    return ErrorTable(*make_analytic())
+
+
+@pytest.fixture(scope="module")
+def targets():
+    demo = demo_targets()
+    ra_h = demo.coords.ra.hour
+    return demo[np.flatnonzero((ra_h > 5) & (ra_h < 17))[:14]]
+
+
+@pytest.fixture(scope="module")
+def budget(targets, table):
+    """A budget that binds: the 60th percentile of the observable forecast errors."""
+    from skyaware_sched.forecast import forecast_exposures, night_slots
+
+    fc = forecast_exposures(targets, night_slots(NIGHT, "kpno", step=5 * u.min), table=table)
+    return float(np.percentile(fc.total_ms[fc.observable], 60)) * u.m / u.s
+
+
+@pytest.fixture(scope="module")
+def plan(targets, table, budget):
+    return plan_night(targets, NIGHT, table=table, budget=budget, step=5 * u.min,
+                      time_limit_s=20, deterministic_time=5.0, seed=1)
+
+
+def test_queue_is_valid_and_under_budget(plan):
+    assert len(plan.result.exposures) > 0
+    assert check_result(plan.result) == []
+    ex = plan.exposures
+    assert (ex["total_ms"] <= plan.budget_ms + 1e-9).all()
+    # the budget was binding somewhere: the forecast has observable slots over it
+    fc = plan.forecast
+    assert (fc.observable & (fc.total_ms > plan.budget_ms)).any()
+
+
+def test_objective_at_least_greedy_and_baselines_reported(plan):
+    cp = plan.result.metrics["priority_sum"]
+    assert cp >= plan.baselines["greedy"].metrics["priority_sum"] - 1e-9
+    astro = plan.baselines["astroplan"].metrics
+    for key in ("exposures", "priority_sum", "over_budget_exposures", "science_h"):
+        assert key in astro
+    assert plan.result.metrics["over_budget_exposures"] == 0
+
+
+def test_unscheduled_have_reasons(plan, targets):
+    scheduled = set(plan.exposures["target"])
+    un = plan.result.unscheduled
+    assert set(un["target"]) | scheduled == set(targets.names)
+    assert un["reason"].str.len().min() > 0
+
+
+def test_outputs(plan, tmp_path):
+    paths = write_outputs(plan, tmp_path / "out")
+    doc = json.loads(paths["queue.json"].read_text())
+    assert {"exposures", "unscheduled", "solver", "baselines"} <= set(doc)
+    assert REQUIRED_EXPOSURE_KEYS <= set(doc["exposures"][0])
+    assert {"status", "objective", "bound", "gap", "wall_s"} <= set(doc["solver"])
+    assert paths["night.png"].stat().st_size > 10_000
+    assert paths["queue.csv"].read_text().startswith("target,start_utc")
+    assert "CP-SAT" in summary_text(plan)
+    assert sorted(p.name for p in (tmp_path).iterdir()) == ["out"]  # no temp dirs left
+
+
+def test_replan_from_now_removes_observed(targets, table, plan, budget):
+    first = plan.exposures.iloc[0]
+    now = plan.forecast.starts[len(plan.forecast.starts) // 2]
+    again = plan_night(targets, NIGHT, table=table, budget=budget, step=5 * u.min,
+                       time_limit_s=10, deterministic_time=3.0, now=now,
+                       observed={first["target"]: 1}, baselines=())
+    ex = again.exposures
+    assert (np.array([s >= now.isot[:19] for s in ex["start_utc"].astype(str)])).all()
+    assert first["target"] not in set(ex["target"])
+    assert "already observed" in " ".join(again.result.unscheduled["reason"])
+
+
+def test_empty_target_list(table):
+    plan = plan_night(demo_targets()[[]], NIGHT, table=table, step=10 * u.min,
+                      time_limit_s=5, baselines=("greedy",))
+    assert len(plan.result.exposures) == 0
+
+
+def test_bad_input(targets, table):
+    with pytest.raises(InputError, match="night"):
+        plan_night(targets, "20/03/2027", table=table)
+    with pytest.raises(InputError, match="observed"):
+        plan_night(targets, NIGHT, table=table, observed={"Nobody": 1})
+
+
+def test_cli_bad_input_exit_2(tmp_path, capsys):
+    out = tmp_path / "q"
+    assert main(["queue", "--night", "2027-13-45", "--out", str(out)]) == 2
+    assert main(["queue", "--night", NIGHT, "--budget", "-1", "--out", str(out)]) == 2
+    bad = tmp_path / "bad.csv"
+    bad.write_text("name,ra,dec,vmag\nA,10.0,20.0,35\n")
+    assert main(["queue", "--night", NIGHT, "--targets", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.csv" in err and "row" in err and "Traceback" not in err
+    assert not out.exists()
