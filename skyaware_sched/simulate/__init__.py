@@ -6,3 +6,12 @@ injection), :mod:`.detector` (resolving power, sampling, echelle orders, blaze) 
 :mod:`.forward` (:class:`~skyaware_sched.simulate.forward.ForwardModel`, the contract in
 docs/dev/interfaces.md). CCF, noise, corrections and engines are built on top of it.
 """
+
+# Grid API (docs/dev/interfaces.md "Simulator grid API"); light imports, the forward model
+# is built on first use.
+from .api import SimulationGrid, SimulationResult, simulate, simulate_grid  # noqa: E402
+from .corrections import METHODS  # noqa: E402
+from .engines import ENGINES  # noqa: E402
+
+__all__ = ["simulate", "simulate_grid", "SimulationGrid", "SimulationResult", "METHODS",
+           "ENGINES"]

@@ -158,6 +158,7 @@ class Setup:
         self.exptime_std = float(fm.exptime_s)
         self.dv_chunk = int(dv_chunk)
         self._dv_cache: dict[float, tuple] = {}
+        self._fibre_is_scaled_sky: bool | None = None
 
     def capabilities(self) -> dict:
         return {"sky_fibre": self.has_sky_fibre, "bundle": bool(np.isfinite(self.bundle_unit))}
@@ -167,8 +168,16 @@ class Setup:
         dv = np.atleast_1d(np.asarray(dv_kms, dtype=float))
         sky = np.asarray(self.fm.sky_template(dv), dtype=float)
         model = sky if self.solar_sky else np.asarray(self.fm.sky_model_template(dv), float)
-        fib = (np.asarray(self.fm.sky_fibre_template(dv), dtype=float) if self.has_sky_fibre
-               else np.zeros_like(sky))
+        if not self.has_sky_fibre:
+            return sky, model, np.zeros_like(sky)
+        if self._fibre_is_scaled_sky:
+            return sky, model, self.ratio_true * sky
+        fib = np.asarray(self.fm.sky_fibre_template(dv), dtype=float)
+        if self._fibre_is_scaled_sky is None:
+            # the sky-fibre spectrum is the science one times the true throughput ratio in
+            # the forward model: verified once on real templates, then used directly
+            self._fibre_is_scaled_sky = bool(np.allclose(fib, self.ratio_true * sky,
+                                                         rtol=1e-12, atol=0))
         return sky, model, fib
 
     # -- per dv
@@ -183,10 +192,10 @@ class Setup:
             b_true = self.op.matrix @ flat_sky.T                     # (n_v, n)
             b_model = b_true if self.solar_sky else self.op.matrix @ model.reshape(n, -1).T
             cov_b = _unflatten_cov(self.kmat @ flat_sky.T, self.n_v)
-            # the sky-fibre spectrum is usually the science one times a throughput ratio:
-            # verify it, and propagate its covariance exactly otherwise
+            # the sky-fibre spectrum is usually the science one times a throughput ratio
+            # (verified in templates()); otherwise its covariance is propagated exactly
             ratio = self.ratio_true
-            if self.has_sky_fibre and np.allclose(fib, ratio * sky, rtol=1e-12, atol=0):
+            if self.has_sky_fibre and self._fibre_is_scaled_sky:
                 bf_true, cov_bf = ratio * b_true, ratio * cov_b
             else:
                 flat_fib = fib.reshape(n, -1)

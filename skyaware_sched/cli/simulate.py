@@ -1,0 +1,99 @@
+"""``skyaware-sched simulate``: contamination bias/sigma vs dv for one star and sky.
+
+Example::
+
+    skyaware-sched simulate --instrument neid-hr --vmag 10 --sky 20 --dv -30:30:0.5 \\
+        --method none --engine fast --json
+"""
+from __future__ import annotations
+
+import re
+import sys
+
+from ..errors import InputError
+
+
+def parse_dv(text: str):
+    """``START:STOP:STEP`` (STOP included), a comma list, or one number -> km/s array."""
+    import numpy as np
+
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise ValueError
+            start, stop, step = parts
+            if step <= 0 or stop < start:
+                raise InputError("--dv START:STOP:STEP needs STEP > 0 and STOP >= START",
+                                 field="dv")
+            n = int(np.floor((stop - start) / step + 1e-9)) + 1
+            if n > 100000:
+                raise InputError("--dv gives too many velocities", field="dv")
+            return start + step * np.arange(n)
+        return np.array([float(p) for p in text.split(",")])
+    except ValueError:
+        raise InputError(f"cannot read --dv {text!r}: use START:STOP:STEP, a comma list "
+                         "or a number (km/s)", field="dv") from None
+
+
+def register(sub):
+    p = sub.add_parser("simulate", help="simulate solar-contamination RV errors vs dv",
+                       description="Bias, sigma, floor and the paper's full error "
+                       "(Roy et al. 2020) for one star magnitude and sky brightness.")
+    p.add_argument("--instrument", default="neid-hr", help="instrument id or TOML file")
+    p.add_argument("--vmag", type=float, required=True, help="star V magnitude")
+    p.add_argument("--sky", type=float, required=True,
+                   help="solar-type sky brightness, V mag/arcsec^2")
+    p.add_argument("--dv", default="-30:30:0.5",
+                   help="v_contaminant - v_star in km/s: START:STOP:STEP (STOP included), "
+                   "a comma list or a number")
+    p.add_argument("--method", default="none",
+                   help="none, ccf_subtraction, model_subtraction or broadband")
+    p.add_argument("--engine", default="fast", help="fast or montecarlo")
+    p.add_argument("--realizations", type=int, default=1000,
+                   help="Monte-Carlo realisations per dv (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--exptime", type=float, default=None,
+                   help="exposure time in s (default: the instrument's standard)")
+    p.add_argument("--airmass", type=float, default=1.0, help="reference airmass of the star")
+    p.add_argument("--seeing", type=float, default=None, help="seeing FWHM, arcsec")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    # let "--dv -30:30:0.5" through: argparse would take "-30:30:0.5" for an option flag
+    p._negative_number_matcher = re.compile(r"^-\d+$|^-\d*\.\d+$|^-[\d.]+(:[-\d.]+){1,2}$")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from tqdm import tqdm
+
+    from ..simulate import simulate
+    from ._common import dumps
+
+    dv = parse_dv(args.dv)
+    for name in ("vmag", "sky", "exptime", "airmass", "seeing"):
+        value = getattr(args, name)
+        if value is not None and not (value == value and abs(value) != float("inf")):
+            raise InputError(f"--{name} must be a finite number", field=name)
+    long_run = args.engine == "montecarlo" or dv.size > 50
+    bar = tqdm(total=dv.size, desc="simulate", unit="dv", file=sys.stderr, disable=not long_run)
+    try:
+        res = simulate(args.instrument, args.vmag, args.sky, dv, args.method, args.engine,
+                       exptime_s=args.exptime, realizations=args.realizations, seed=args.seed,
+                       airmass=args.airmass, seeing_arcsec=args.seeing,
+                       progress=lambda n: bar.update(n))
+    finally:
+        bar.close()
+    out = res.as_dict()
+    if args.json:
+        print(dumps(out))
+        return 0
+    w = res.worst
+    print(f"{res.instrument} V={res.vmag:g} sky={res.sky_sb:g} mag/arcsec^2 method={res.method} "
+          f"engine={res.engine} exptime={res.metadata['exptime_s']:g} s")
+    print(f"{'dv km/s':>8} {'bias m/s':>10} {'sigma m/s':>10} {'floor m/s':>10} {'full m/s':>10}")
+    for i in range(res.dv_kms.size):
+        print(f"{res.dv_kms[i]:8.2f} {res.bias_ms[i]:10.4f} {res.sigma_ms[i]:10.4f} "
+              f"{res.floor_ms[i]:10.4f} {res.full_ms[i]:10.4f}")
+    print(f"worst: dv={w['dv_kms']:g} km/s bias={w['bias_ms']:.4f} m/s "
+          f"|bias|+sigma={w['total_ms']:.4f} m/s")
+    return 0

@@ -1,0 +1,294 @@
+"""Simulator grid API (docs/dev/interfaces.md, "Simulator grid API"): ``simulate_grid`` and
+``simulate``.
+
+Definitions (docs/DESIGN.md): *bias* = mean of (RV with contamination and correction - RV
+without contamination), the star's photon noise and the science fibre's read noise paired
+(the same realisation in both); *sigma* = the standard deviation of that difference (sky
+photons in the science fibre, sky-fibre photons and read noise, bundle noise, and the
+change of the fit's response to the star's own noise); *floor* = the standard deviation of
+the RV without contamination (the star's photon + read noise); *contamination error* =
+|bias| + sigma; *full* = the paper's figure (Roy et al. 2020 Fig. 5 top): |mean(RV - true)|
++ std(RV), with all noise and the contamination, where "true" is the RV measured on the
+noiseless uncontaminated spectrum (the pipeline's zero point).
+
+Variance components, (m/s)^2, add up to sigma_ms**2 at the simulated exposure time t_sim
+(metadata["exptime_s"]):
+
+* ``var_sky_photon_ms2``: photon noise of the solar-type sky (science fibre, sky fibre,
+  bundle). Scales as t_sim / t at fixed magnitudes, and linearly with the sky flux at a fixed
+  star flux. The photon noise of a *non-solar* sky (airglow, city light) of flux ratio
+  r = 10**(-0.4 (sb_nonsolar - sb_solar)) to the solar sky adds ``r * var_sky_photon_ms2``
+  (its continuum photon noise, to first order; its lines do not correlate with the mask).
+* ``var_read_ms2``: read noise of the sky fibre and bundle (and the paired science-fibre
+  read noise seen through the change of the fit gradient). Scales as (t_sim / t)**2.
+* ``var_star_ms2``: star photons, where a correction mixes them in (star light leaking
+  into the sky fibre; the change of the gradient). Scales as t_sim / t.
+
+So sigma(t)**2 = (var_sky_photon_ms2 (1 + r) + var_star_ms2) t_sim/t + var_read_ms2
+(t_sim/t)**2; the bias does not depend on t (it depends on sky_sb - V and dv only), and
+floor(t)**2 scales like photon + read noise too (see :meth:`SimulationGrid.rescaled`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from .corrections import METHODS, check_method
+from .engines import ENGINES, Setup, fast_grid, montecarlo_grid
+
+_SETUP_CACHE: dict = {}
+_CACHE_SIZE = 4
+
+
+@dataclass
+class SimulationGrid:
+    """Simulator output on a (n_vmag, n_sky, n_dv) grid; m/s and (m/s)^2."""
+
+    instrument: str
+    method: str
+    engine: str
+    vmag: np.ndarray
+    sky_sb: np.ndarray
+    dv_kms: np.ndarray
+    bias_ms: np.ndarray
+    sigma_ms: np.ndarray
+    floor_ms: np.ndarray
+    full_ms: np.ndarray
+    var_sky_photon_ms2: np.ndarray
+    var_read_ms2: np.ndarray
+    var_star_ms2: np.ndarray
+    metadata: dict = field(default_factory=dict)
+    bias_se_ms: np.ndarray | None = None
+    sigma_se_ms: np.ndarray | None = None
+
+    @property
+    def contamination_ms(self) -> np.ndarray:
+        """|bias| + sigma, the quantity the budget applies to."""
+        return np.abs(self.bias_ms) + self.sigma_ms
+
+    def worst_over_dv(self, quantity: str = "contamination_ms"):
+        """(values, dv_kms) of the maximum of |quantity| over dv, shaped (n_vmag, n_sky)."""
+        q = np.abs(getattr(self, quantity))
+        i = np.argmax(q, axis=-1)
+        return np.take_along_axis(q, i[..., None], -1)[..., 0], self.dv_kms[i]
+
+    def rescaled(self, exptime_s: float, nonsolar_ratio=0.0):
+        """(sigma_ms, floor_ms) for another exposure time (s) and an added non-solar sky of
+        flux ratio ``nonsolar_ratio`` to the solar sky (see the module docstring)."""
+        f = float(self.metadata["exptime_s"]) / float(exptime_s)
+        var = ((self.var_sky_photon_ms2 * (1 + np.asarray(nonsolar_ratio)) + self.var_star_ms2)
+               * f + self.var_read_ms2 * f ** 2)
+        frac = np.asarray(self.metadata["floor_photon_fraction"], dtype=float)
+        frac = frac.reshape(frac.shape + (1,) * (self.floor_ms.ndim - frac.ndim))
+        fl2 = (frac * f + (1 - frac) * f ** 2) * self.floor_ms ** 2
+        return np.sqrt(var), np.sqrt(fl2)
+
+
+@dataclass
+class SimulationResult:
+    """One (vmag, sky_sb) and a dv array (what the CLI prints)."""
+
+    instrument: str
+    method: str
+    engine: str
+    vmag: float
+    sky_sb: float
+    dv_kms: np.ndarray
+    bias_ms: np.ndarray
+    sigma_ms: np.ndarray
+    floor_ms: np.ndarray
+    full_ms: np.ndarray
+    var_sky_photon_ms2: np.ndarray
+    var_read_ms2: np.ndarray
+    var_star_ms2: np.ndarray
+    metadata: dict = field(default_factory=dict)
+    bias_se_ms: np.ndarray | None = None
+    sigma_se_ms: np.ndarray | None = None
+
+    @property
+    def contamination_ms(self) -> np.ndarray:
+        return np.abs(self.bias_ms) + self.sigma_ms
+
+    @property
+    def worst(self) -> dict:
+        """The dv where |bias| + sigma is largest: {dv_kms, bias_ms, total_ms}."""
+        i = int(np.argmax(self.contamination_ms))
+        return {"dv_kms": float(self.dv_kms[i]), "bias_ms": float(self.bias_ms[i]),
+                "total_ms": float(self.contamination_ms[i])}
+
+    def as_dict(self) -> dict:
+        out = {"instrument": self.instrument, "method": self.method, "engine": self.engine,
+               "vmag": self.vmag, "sky_sb": self.sky_sb, "dv_kms": self.dv_kms,
+               "bias_ms": self.bias_ms, "sigma_ms": self.sigma_ms, "floor_ms": self.floor_ms,
+               "full_ms": self.full_ms, "var_sky_photon_ms2": self.var_sky_photon_ms2,
+               "var_read_ms2": self.var_read_ms2, "var_star_ms2": self.var_star_ms2,
+               "worst": self.worst, "metadata": self.metadata}
+        if self.bias_se_ms is not None:
+            out["bias_se_ms"] = self.bias_se_ms
+            out["sigma_se_ms"] = self.sigma_se_ms
+        return out
+
+
+# ------------------------------------------------------------------------ validation
+
+def _finite_array(x, name, lo, hi):
+    try:
+        arr = np.atleast_1d(np.asarray(x, dtype=float))
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be numbers", field=name) from None
+    if arr.ndim != 1 or arr.size == 0:
+        raise InputError(f"{name} must be a non-empty 1-D list of numbers", field=name)
+    if not np.all(np.isfinite(arr)) or np.any(arr < lo) or np.any(arr > hi):
+        raise InputError(f"{name} must be finite and within [{lo}, {hi}]", field=name)
+    return arr
+
+
+def get_setup(instrument="neid-hr", *, forward_model=None, spectrum=None, airmass=1.0,
+              seeing_arcsec=None, sky_fibre_throughput_ratio=None, sky_fibre_star_leak=0.0,
+              sky_sed_slope=0.0, scheme="box") -> Setup:
+    """A cached :class:`~.engines.Setup` (forward model + CCF operator + covariances)."""
+    if forward_model is not None:
+        key = ("fm", id(forward_model), scheme)
+    else:
+        if spectrum is not None and not isinstance(spectrum, (str, bytes)) and \
+                not hasattr(spectrum, "__fspath__"):
+            key = None
+        else:
+            key = (str(instrument), str(spectrum), float(airmass), seeing_arcsec,
+                   sky_fibre_throughput_ratio, float(sky_fibre_star_leak), float(sky_sed_slope),
+                   scheme)
+    if key is not None and key in _SETUP_CACHE:
+        return _SETUP_CACHE[key]
+    if forward_model is None:
+        from .forward import ForwardModel
+
+        forward_model = ForwardModel(instrument, spectrum=spectrum, airmass=airmass,
+                                     seeing_arcsec=seeing_arcsec,
+                                     sky_fibre_throughput_ratio=sky_fibre_throughput_ratio,
+                                     sky_fibre_star_leak=sky_fibre_star_leak,
+                                     sky_sed_slope=sky_sed_slope)
+    setup = Setup(forward_model, scheme=scheme)
+    if key is not None:
+        if len(_SETUP_CACHE) >= _CACHE_SIZE:
+            _SETUP_CACHE.pop(next(iter(_SETUP_CACHE)))
+        _SETUP_CACHE[key] = setup
+    return setup
+
+
+def _metadata(setup: Setup, method, engine, exptime_s, realizations, seed):
+    from .. import __version__
+
+    fm = setup.fm
+    meta = dict(getattr(fm, "metadata", {}) or {})
+    t = setup.exptime_std if exptime_s is None else float(exptime_s)
+    # fraction of the floor variance that is photon noise (for rescaling the floor)
+    tf = t / setup.exptime_std
+    ph = float(setup.g0 @ setup.cov_a @ setup.g0)
+    rd = float(setup.g0 @ setup.cov_r @ setup.g0)
+    meta.update({
+        "method": method, "engine": engine, "seed": int(seed),
+        "realizations": int(realizations) if engine == "montecarlo" else None,
+        "realizations_equivalent": int(realizations),
+        "exptime_s": t,
+        "floor_photon_fraction": None,  # filled per grid (depends on V)
+        "_floor_terms": (ph, rd, tf),
+        "ccf": {"mask": setup.op.mask.source, "mask_width_kms": setup.op.mask_width_kms,
+                "weight": f"contrast^{setup.op.weight_power:g}", "scheme": setup.op.scheme,
+                "step_kms": float(setup.v[1] - setup.v[0]),
+                "grid_kms": [float(setup.v[0]), float(setup.v[-1])],
+                "fit_window_kms": 20.0, "lines_used": int(setup.op.lines_used),
+                "fwhm_kms": setup.fit0.fwhm_kms, "contrast": setup.fit0.contrast,
+                "zero_point_kms": setup.rv0},
+        "sign": "bias > 0: RV pulled toward +dv (dv = v_contaminant - v_star)",
+        "variance_scaling": ("sigma(t)^2 = (var_sky_photon*(1+r_nonsolar) + var_star)*t_sim/t "
+                             "+ var_read*(t_sim/t)^2"),
+        "package_version": __version__,
+    })
+    return meta
+
+
+def simulate_grid(instrument="neid-hr", method="none", vmag=10.0, sky_sb=20.0, dv_kms=0.0, *,
+                  engine: str = "fast", exptime_s=None, realizations: int = 1000, seed: int = 0,
+                  airmass: float = 1.0, seeing_arcsec=None, spectrum=None,
+                  sky_fibre_throughput_ratio=None, sky_fibre_star_leak: float = 0.0,
+                  sky_sed_slope: float = 0.0, forward_model=None, progress=None) -> SimulationGrid:
+    """Contamination bias, sigma, floor and the paper's full error on a grid.
+
+    Parameters
+    ----------
+    instrument : instrument id (e.g. "neid-hr"), TOML path or Instrument
+    method : "none", "ccf_subtraction", "model_subtraction" or "broadband"
+    vmag : catalogue V magnitudes of the star (n_vmag,)
+    sky_sb : solar-type sky brightness, V mag/arcsec^2 (n_sky,)
+    dv_kms : v_contaminant - v_star, km/s (n_dv,)
+    engine : "fast" (noise propagation) or "montecarlo" (realisations of full spectra)
+    exptime_s : exposure time (None: the instrument's standard exposure)
+    realizations : Monte-Carlo realisations per cell (the fast engine is exact in the
+        linear regime: "realizations_equivalent" is recorded for bookkeeping)
+    seed : seed of every random draw
+    airmass, seeing_arcsec, spectrum : reference conditions and spectrum of the forward model
+    sky_fibre_throughput_ratio, sky_fibre_star_leak, sky_sed_slope : sky-fibre imperfections
+        (forward model; beyond the paper, Roy et al. 2020 Sect. 6)
+    forward_model : an already built forward model (overrides the above)
+    progress : callable(n_done_increment) or None
+
+    Returns
+    -------
+    SimulationGrid with arrays (n_vmag, n_sky, n_dv): bias_ms (signed), sigma_ms, floor_ms,
+    full_ms, var_sky_photon_ms2 + var_read_ms2 + var_star_ms2 = sigma_ms**2 (scalings in the
+    module docstring), bias_se_ms / sigma_se_ms (Monte Carlo), metadata.
+    """
+    if engine not in ENGINES:
+        raise InputError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}",
+                         field="engine")
+    if method not in METHODS:
+        check_method(method)
+    vmag = _finite_array(vmag, "vmag", -5.0, 25.0)
+    sky_sb = _finite_array(sky_sb, "sky_sb", 5.0, 30.0)
+    dv = _finite_array(dv_kms, "dv_kms", -100.0, 100.0)
+    if exptime_s is not None and not (np.isfinite(exptime_s) and exptime_s > 0):
+        raise InputError("exposure time must be > 0 s", field="exptime_s")
+    try:
+        realizations = int(realizations)
+    except (TypeError, ValueError):
+        raise InputError("realizations must be an integer", field="realizations") from None
+    if realizations < 2:
+        raise InputError("realizations must be >= 2", field="realizations")
+    setup = get_setup(instrument, forward_model=forward_model, spectrum=spectrum,
+                      airmass=airmass, seeing_arcsec=seeing_arcsec,
+                      sky_fibre_throughput_ratio=sky_fibre_throughput_ratio,
+                      sky_fibre_star_leak=sky_fibre_star_leak, sky_sed_slope=sky_sed_slope)
+    check_method(method, setup.capabilities())
+    fast = fast_grid(setup, method, vmag, sky_sb, dv, exptime_s=exptime_s,
+                     progress=progress if engine == "fast" else None)
+    stats = fast if engine == "fast" else montecarlo_grid(
+        setup, method, vmag, sky_sb, dv, exptime_s=exptime_s, realizations=realizations,
+        seed=seed, progress=progress, linear_split=fast)
+    meta = _metadata(setup, method, engine, exptime_s, realizations, seed)
+    ph, rd, tf = meta.pop("_floor_terms")
+    s = np.asarray(setup.fm.star_scale(vmag), float) * tf
+    meta["floor_photon_fraction"] = (ph / s) / (ph / s + rd / s ** 2)  # per vmag
+    inst_id = getattr(getattr(setup.fm, "instrument", None), "id", str(instrument))
+    return SimulationGrid(inst_id, method, engine, vmag, sky_sb, dv, stats.bias_ms,
+                          stats.sigma_ms, stats.floor_ms, stats.full_ms,
+                          stats.var_sky_photon_ms2, stats.var_read_ms2, stats.var_star_ms2,
+                          meta, stats.bias_se_ms, stats.sigma_se_ms)
+
+
+def simulate(instrument="neid-hr", vmag=10.0, sky_sb=20.0, dv_kms=0.0, method="none",
+             engine="fast", **kwargs) -> SimulationResult:
+    """:func:`simulate_grid` for one (vmag, sky_sb) and an array of dv (km/s)."""
+    if np.ndim(vmag) != 0 or np.ndim(sky_sb) != 0:
+        raise InputError("simulate takes one vmag and one sky_sb (use simulate_grid)",
+                         field="vmag")
+    g = simulate_grid(instrument, method, [vmag], [sky_sb], dv_kms, engine=engine, **kwargs)
+    meta = dict(g.metadata)
+    meta["floor_photon_fraction"] = float(np.ravel(meta["floor_photon_fraction"])[0])
+    pick = (lambda a: None if a is None else a[0, 0])
+    return SimulationResult(g.instrument, method, engine, float(vmag), float(sky_sb),
+                            g.dv_kms, *(pick(getattr(g, n)) for n in (
+                                "bias_ms", "sigma_ms", "floor_ms", "full_ms",
+                                "var_sky_photon_ms2", "var_read_ms2", "var_star_ms2")),
+                            meta, pick(g.bias_se_ms), pick(g.sigma_se_ms))

@@ -1,0 +1,149 @@
+"""The real NEID HR chain (forward model + CCF + fit + engines) against Roy et al. 2020
+(AJ 159, 161), its numbers as FACTS.md section 1 lists them. "About" = within a factor 2.
+
+Metrics (docs/simulation.md explains the choice):
+* uncorrected and model-subtraction errors: the contamination error |bias| + sigma, worst
+  over dv (the paper's Fig. 5 bottom-left "isolated" error and Fig. 7 right);
+* CCF subtraction (paper Fig. 7 left): the paper's residual is the mean RV shift over 1000
+  realisations; with an ideal sky fibre the true mean shift is zero and what a 1000-
+  realisation run measures is sqrt(bias^2 + sigma^2 / 1000) (rms), which we compare.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skyaware_sched.simulate import simulate_grid
+from skyaware_sched.simulate.api import get_setup
+from skyaware_sched.simulate.ccf import C_KMS, CCFOperator, fit_gaussian
+from skyaware_sched.simulate.engines import fast_grid, montecarlo_cell, montecarlo_stats
+
+V = np.arange(6.0, 12.01, 0.5)
+SKY = np.arange(16.0, 22.01, 0.5)
+# 0.25 km/s steps where the error peaks, 1 km/s beyond (the paper's +/-30 km/s range)
+DV = np.unique(np.concatenate([np.arange(-30.0, 30.001, 1.0), np.arange(-12.0, 12.001, 0.25)]))
+DV_CORR = np.unique(np.concatenate([np.arange(-30.0, 30.001, 2.0), np.arange(-12.0, 12.001, 0.5)]))
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return get_setup("neid-hr")
+
+
+@pytest.fixture(scope="module")
+def grids(setup):
+    out = {"none": simulate_grid("neid-hr", "none", V, SKY, DV)}
+    for m in ("ccf_subtraction", "model_subtraction"):
+        out[m] = simulate_grid("neid-hr", m, V, SKY, DV_CORR)
+    return out
+
+
+def _differential():
+    return SKY[None, :] - V[:, None]
+
+
+def _shift(rv0_kms, rv1_kms):
+    """Velocity of spectrum 1 relative to spectrum 0: D(shift) = D(rv1) / D(rv0)."""
+    return C_KMS * ((1 + rv1_kms / C_KMS) / (1 + rv0_kms / C_KMS) - 1)
+
+
+def test_noiseless_injection_recovery(setup):
+    """Star spectrum shifted at high resolution before convolution and binning (forward
+    model), recovered against the unshifted one with the CCF grid centred on the expected
+    RV. Paper: < 1e-4 cm/s. Ours: ~1e-3 cm/s at 1 m/s and ~2 cm/s at 1 km/s, limited by
+    the templates' shift accuracy and pixelisation (docs/simulation.md); the CCF + fit
+    alone are exact (next test)."""
+    fm = setup.fm
+    f0 = fit_gaussian(setup.v, setup.a)
+    errors = {}
+    for rv_ms in (1.0, 1000.0):
+        r = rv_ms / 1000.0
+        moved = setup.v + r + setup.v * r / C_KMS   # D(v') = D(v) D(r), D = 1 + v/c
+        op = CCFOperator(fm.wave, velocities_kms=moved, center_kms=r)
+        f1 = fit_gaussian(moved, op(fm.star_shifted_template(rv_ms)), center_kms=r)
+        errors[rv_ms] = abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5   # cm/s
+    assert errors[1.0] < 5e-3
+    assert errors[1000.0] < 5.0
+
+
+def test_algorithmic_error_of_ccf_and_fit(setup):
+    """Shifting the wavelength solution instead (same pixels, same flux) the CCF + Gaussian
+    fit recover 1 m/s and 1 km/s to < 1e-4 cm/s (the paper's algorithmic-error check)."""
+    fm = setup.fm
+    f0 = fit_gaussian(setup.v, setup.a)
+    for rv_ms in (1.0, 1000.0):
+        r = rv_ms / 1000.0
+        moved = setup.v + r + setup.v * r / C_KMS
+        op = CCFOperator(fm.wave * (1 + r / C_KMS), velocities_kms=moved, center_kms=r)
+        f1 = fit_gaussian(moved, op(setup.star_t), center_kms=r)
+        assert abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5 < 1e-4
+
+
+def test_worst_separation_and_peak_pulling_law(setup, grids):
+    g = grids["none"]
+    bias = g.bias_ms[0, -1]            # V = 6, sky = 22: flux ratio ~1e-6.5
+    worst_dv = abs(DV[np.argmax(np.abs(bias))])
+    assert 3.0 <= worst_dv <= 5.0
+    fwhm = setup.fit0.fwhm_kms
+    assert abs(worst_dv / (0.6 * fwhm) - 1) < 0.1
+    # FACTS 2 with the measured width and f = flux ratio x CCF depth ratio
+    sky_fit = fit_gaussian(setup.v, setup.dv_terms([0.0]).b_true[0])
+    f = 10 ** (-0.4 * (22.0 - 6.0)) * sky_fit.amplitude / setup.fit0.amplitude
+    sig = setup.fit0.sigma_kms
+    near = (np.abs(DV) <= 8) & (DV != 0)
+    law = 1000 * f * DV * np.exp(-DV ** 2 / (4 * sig ** 2))
+    assert np.allclose(bias[near], law[near], rtol=0.1)
+    assert np.all(np.sign(bias[near]) == np.sign(DV[near]))
+
+
+def test_ancillary_structure_few_percent(grids):
+    bias = grids["none"].bias_ms[0, -1]
+    far = np.abs(DV) >= 15     # beyond the main peak-pulling lobe (law < 1% there)
+    ratio = np.abs(bias[far]).max() / np.abs(bias).max()
+    assert 0.003 < ratio < 0.1
+
+
+def test_uncorrected_levels(grids):
+    worst = grids["none"].contamination_ms.max(-1)
+    d = _differential()
+    at10 = worst[np.isclose(d, 10.0)]
+    assert np.all((at10 > 0.25) & (at10 < 1.0))          # paper: ~0.5 m/s
+    assert worst[d >= 12.0 - 1e-9].max() < 0.1           # paper: > 12 mag for < 10 cm/s
+    assert worst[d <= 11.0 + 1e-9].max() > 0.1           # ... and not much less
+    assert 50.0 < worst.max() < 200.0                    # paper: ~100 m/s
+
+
+def test_ccf_subtraction_levels(grids):
+    g = grids["ccf_subtraction"]
+    paper_metric = np.sqrt(g.bias_ms ** 2 + g.sigma_ms ** 2 / 1000).max(-1)
+    assert 0.05 < paper_metric.max() < 0.2                # paper: ~10 cm/s worst
+    assert paper_metric[V < 8.5].max() < 0.01             # paper: < 1 cm/s for V < 8.5
+
+
+def test_model_subtraction_level(grids):
+    worst = grids["model_subtraction"].contamination_ms.max()
+    assert 0.5 < worst < 2.0                              # paper: ~1 m/s worst
+
+
+def test_floor_vs_bouchy_quality_factor(setup, grids):
+    """Bouchy et al. 2001 (Eq. 12 with read noise): sigma_RV = c / sqrt(sum (lambda dA/dl)^2
+    / (A + RN^2)) on the same V = 10 spectrum. CCF fitting loses some information."""
+    fm = setup.fm
+    a = fm.star_scale(10.0) * setup.star_t
+    slope = np.gradient(a, axis=1) / np.gradient(fm.wave, axis=1)
+    sigma_q = C_KMS * 1e3 / np.sqrt(np.sum((fm.wave * slope) ** 2 / (a + setup.read_var)))
+    floor = grids["none"].floor_ms[np.argmin(np.abs(V - 10.0)), 0, 0]
+    assert 1.0 <= floor / sigma_q < 1.3
+
+
+@pytest.mark.parametrize("vmag,sky,dv", [(12.0, 16.0, -4.0), (7.0, 18.0, 20.0)])
+def test_fast_matches_montecarlo_on_the_real_chain(setup, vmag, sky, dv):
+    methods = ["none", "ccf_subtraction", "model_subtraction"]
+    samples, rv0 = montecarlo_cell(setup, methods, vmag, sky, dv, realizations=40, seed=11,
+                                   cell_key=(2,), chunk_size=20)
+    for m in methods:
+        mc = montecarlo_stats(samples[m], rv0)
+        fast = fast_grid(setup, m, [vmag], [sky], [dv])
+        assert abs(mc["bias_ms"] - fast.bias_ms.item()) < (5 * mc["bias_se_ms"]
+                                                            + 0.01 * abs(fast.bias_ms.item()))
+        assert abs(mc["sigma_ms"] / fast.sigma_ms.item() - 1) < 5 / np.sqrt(2 * 39)
