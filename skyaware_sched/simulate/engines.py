@@ -130,6 +130,8 @@ class Setup:
         self.n_v = self.v.size
         self.window = fit_window(self.v, self.op.center_kms)
         self.kmat = covariance_operator(self.op)
+        self.used_pixels = np.unique(self.op.matrix.indices)
+        self.matrix_used = self.op.matrix[:, self.used_pixels].tocsr()
         self.star_t = np.asarray(fm.star_template(), dtype=float)
         self.read_var = np.broadcast_to(np.asarray(fm.read_noise_var, dtype=float),
                                         self.star_t.shape)
@@ -352,29 +354,35 @@ def montecarlo_cell(setup: Setup, methods, vmag: float, sky_sb: float, dv_kms: f
     terms = setup.dv_terms([dv_kms])
     corrs = {m: setup.correction(m, terms, 0) for m in methods}
     sky_t, _, fib_t = (x[0] for x in setup.templates([dv_kms]))
-    star_e = s * setup.star_t
-    sky_e = k * sky_t
-    fib_e = k * fib_t + s * setup.leak_t
+    # only pixels that some mask box touches can change a CCF: draw noise for those alone
+    used = setup.used_pixels
+    m_used = setup.matrix_used
+    star_e = (s * setup.star_t).ravel()[used]
+    sky_e = (k * sky_t).ravel()[used]
+    fib_e = (k * fib_t + s * setup.leak_t).ravel()[used]
+    read_var = setup.read_var.ravel()[used]
     counts_e = k * setup.bundle_unit if np.isfinite(setup.bundle_unit) else 0.0
     n_chunks = int(np.ceil(realizations / chunk_size))
     seeds = chunk_seeds(seed, cell_key, n_chunks)
     sizes = [min(chunk_size, realizations - i * chunk_size) for i in range(n_chunks)]
-    shape = setup.star_t.shape
-    op = setup.op
+    v = setup.v
+
+    def ccf(x):
+        return (m_used @ x.T).T
 
     def run(j):
         rng = np.random.Generator(np.random.PCG64(seeds[j]))
         n = sizes[j]
-        star = draw_photons(rng, star_e, n) + draw_read_noise(rng, setup.read_var, shape, n)
-        c_without = op(star)
-        c_with = c_without + op(draw_photons(rng, sky_e, n))
-        c_fib = op(draw_photons(rng, fib_e, n) + draw_read_noise(rng, setup.read_var, shape, n))
+        star = draw_photons(rng, star_e, n) + draw_read_noise(rng, read_var, used.shape, n)
+        c_without = ccf(star)
+        c_with = c_without + ccf(draw_photons(rng, sky_e, n))
+        c_fib = ccf(draw_photons(rng, fib_e, n)
+                    + draw_read_noise(rng, read_var, used.shape, n))
         counts = (rng.poisson(counts_e, size=n)
                   + rng.standard_normal(n) * np.sqrt(setup.bundle_read_var))
-        out = {"without": fit_gaussian_batch(op.velocities_kms, c_without, setup.p0)[:, 2]}
+        out = {"without": fit_gaussian_batch(v, c_without, setup.p0)[:, 2]}
         for m, corr in corrs.items():
-            out[m] = fit_gaussian_batch(op.velocities_kms, corr.apply(c_with, c_fib, counts),
-                                        setup.p0)[:, 2]
+            out[m] = fit_gaussian_batch(v, corr.apply(c_with, c_fib, counts), setup.p0)[:, 2]
         return out
 
     workers = workers or min(os.cpu_count() or 1, 2)

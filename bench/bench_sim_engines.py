@@ -1,0 +1,110 @@
+"""Fast engine vs brute-force Monte Carlo on the same cells (NEID HR, all four methods).
+
+Runs >= 20 (V, sky, dv) cells, faint-star and bright-sky corners included, Monte Carlo at
+>= 1000 realisations of the full spectra (every method on the same realisations), and
+prints per cell and method: the bias difference in Monte-Carlo standard errors, the sigma
+ratio (MC / fast, with its standard error), a chi-square over the cells, and the speed-up.
+
+    python bench/bench_sim_engines.py [--realizations 1000] [--cells 20] [--seed 0]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy import stats
+
+from skyaware_sched.simulate.api import get_setup
+from skyaware_sched.simulate.engines import fast_grid, montecarlo_cell, montecarlo_stats
+
+METHODS = ["none", "ccf_subtraction", "model_subtraction", "broadband"]
+
+# (V, sky mag/arcsec^2, dv km/s): the paper grid's corners (faint star + bright sky = the
+# worst case, bright star + dark sky), the worst separation, the ancillary lobes, dv = 0
+CELLS = [
+    (12.0, 16.0, -4.0), (12.0, 16.0, 4.0), (12.0, 16.0, 20.0), (12.0, 22.0, 4.0),
+    (6.0, 16.0, 4.0), (6.0, 22.0, -4.0), (6.0, 16.0, 0.0), (11.5, 16.5, -3.0),
+    (11.0, 17.0, 10.0), (10.0, 18.0, -4.0), (10.0, 20.0, 4.0), (9.0, 19.0, 6.0),
+    (9.0, 16.0, -20.0), (8.0, 17.0, 2.0), (8.5, 21.0, 4.0), (7.0, 18.0, -8.0),
+    (12.0, 18.5, -5.0), (11.0, 21.5, 3.5), (10.5, 16.0, 15.0), (7.5, 16.5, -4.0),
+    (12.0, 20.0, -30.0), (6.5, 19.5, 30.0),
+]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--realizations", type=int, default=1000)
+    ap.add_argument("--cells", type=int, default=len(CELLS))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--instrument", default="neid-hr")
+    args = ap.parse_args()
+    cells = CELLS[:args.cells]
+
+    t0 = time.perf_counter()
+    setup = get_setup(args.instrument)
+    setup.dv_terms(sorted({c[2] for c in cells}))
+    t_setup = time.perf_counter() - t0
+    print(f"setup (forward model, CCF operator, covariances, templates): {t_setup:.1f} s")
+
+    # fast engine, one call per cell and method (what it costs to answer the same question)
+    fast, t_fast = {}, 0.0
+    for m in METHODS:
+        for i, (v, s, d) in enumerate(cells):
+            t = time.perf_counter()
+            fast[m, i] = fast_grid(setup, m, [v], [s], [d])
+            t_fast += time.perf_counter() - t
+
+    chi2 = {m: 0.0 for m in METHODS}
+    chi2_sigma = {m: 0.0 for m in METHODS}
+    t_mc = 0.0
+    print(f"\n{'V':>5} {'sky':>5} {'dv':>6} {'method':<18} {'fast bias':>11} {'MC bias':>11} "
+          f"{'d/se':>6} {'fast sig':>9} {'MC/fast':>8} {'+-':>5}   (m/s)")
+    for i, (v, s, d) in enumerate(cells):
+        t = time.perf_counter()
+        samples, rv0 = montecarlo_cell(setup, METHODS, v, s, d, realizations=args.realizations,
+                                       seed=args.seed, cell_key=(i,))
+        t_mc += time.perf_counter() - t
+        for m in METHODS:
+            mc = montecarlo_stats(samples[m], rv0)
+            f = fast[m, i]
+            z = (mc["bias_ms"] - f.bias_ms.item()) / mc["bias_se_ms"]
+            ratio = mc["sigma_ms"] / f.sigma_ms.item()
+            z_s = (mc["sigma_ms"] - f.sigma_ms.item()) / mc["sigma_se_ms"]
+            chi2[m] += z ** 2
+            chi2_sigma[m] += z_s ** 2
+            print(f"{v:5.1f} {s:5.1f} {d:6.1f} {m:<18} {f.bias_ms.item():11.5f} "
+                  f"{mc['bias_ms']:11.5f} {z:6.2f} {f.sigma_ms.item():9.5f} {ratio:8.4f} "
+                  f"{1 / np.sqrt(2 * (mc['n'] - 1)):5.3f}")
+        print(f"  cell {i + 1}/{len(cells)}: MC {time.perf_counter() - t:.1f} s", flush=True)
+
+    n = len(cells)
+    print("\nchi-square over the cells (dof = number of cells):")
+    for m in METHODS:
+        print(f"  {m:<18} bias chi2 = {chi2[m]:6.1f} / {n} (p = {stats.chi2.sf(chi2[m], n):.3f})"
+              f"   sigma chi2 = {chi2_sigma[m]:6.1f} / {n} (p = {stats.chi2.sf(chi2_sigma[m], n):.3f})")
+    per_cell_mc = t_mc / n
+    per_cell_fast = t_fast / n
+    print(f"\nMonte Carlo: {t_mc:.1f} s for {n} cells x {args.realizations} realisations "
+          f"(all 4 methods on the same realisations): {per_cell_mc:.2f} s/cell")
+    print(f"fast engine: {t_fast:.3f} s for the same {n} cells x 4 methods "
+          f"(one call each): {per_cell_fast / 4 * 1e3:.2f} ms per cell and method")
+    print(f"speed-up, same cells: {t_mc / t_fast:.0f}x "
+          f"(per cell and method: MC {per_cell_mc / 4:.2f} s vs fast "
+          f"{per_cell_fast / 4 * 1e3:.2f} ms)")
+    # on a grid the fast engine amortises: time a paper-grid slice for the amortised figure
+    vm = np.arange(6, 12.01, 0.5)
+    sk = np.arange(16, 22.01, 0.5)
+    dv = np.array(sorted({c[2] for c in cells}))
+    t = time.perf_counter()
+    for m in METHODS:
+        fast_grid(setup, m, vm, sk, dv)
+    t_grid = time.perf_counter() - t
+    n_grid = vm.size * sk.size * dv.size * len(METHODS)
+    print(f"fast engine on a grid: {n_grid} cell-methods in {t_grid:.2f} s = "
+          f"{t_grid / n_grid * 1e6:.0f} us each; speed-up vs MC per cell and method: "
+          f"{per_cell_mc / 4 / (t_grid / n_grid):.0f}x")
+
+
+if __name__ == "__main__":
+    main()
