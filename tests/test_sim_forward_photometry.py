@@ -149,11 +149,25 @@ def test_absolute_counts_by_hand(small_inst):
     w = m.wave[o, j]
     area = np.pi / 4 * 350.0 ** 2 * (1 - 0.33 ** 2)
     pix_A = w * m.format.pixel_kms / 299792.458
-    expected = (phot.photon_flux_density_v0(w) * area * 0.10 * pix_A * 1200.0
-                * m.extinction[o, j] * m.injection[o, j] * m.blaze[o, j])
+    expected = (phot.photon_flux_density_v0(w) / m.line_blanketing[o, j] * area * 0.10 * pix_A
+                * 1200.0 * m.extinction[o, j] * m.injection[o, j] * m.blaze[o, j])
     assert m.star_continuum[o, j] == pytest.approx(expected, rel=1e-9)
-    assert m.star_continuum[o, j] == pytest.approx(1000.0 * area * 0.1 * pix_A * 1200.0
-                                                   * m.extinction[o, j] * m.injection[o, j], rel=0.06)
+    # the continuum under the lines is a few per cent above the blanketed mean flux
+    assert 1.0 < m.star_continuum[o, j] / (1000.0 * area * 0.1 * pix_A * 1200.0 * m.extinction[o, j]
+                                           * m.injection[o, j] * m.blaze[o, j]) < 1.15
+
+
+def test_model_flux_averages_to_calspec(small_inst):
+    """Lines included, the model star's flux averaged over 100 A equals the CALSPEC V = 0
+    flux there (the line blanketing is not counted twice)."""
+    m = ForwardModel(small_inst)
+    per_photon = m.star_template() / (m.format.pixel_width_A * m.instrument.collecting_area_cm2
+                                      * 0.10 * m.blaze * m.exptime_s * m.extinction * m.injection)
+    w = m.wave.ravel()
+    order = np.argsort(w)
+    w, f = w[order], per_photon.ravel()[order]
+    sel = (w > 5450) & (w < 5550)
+    assert np.mean(f[sel]) == pytest.approx(np.mean(phot.photon_flux_density_v0(w[sel])), rel=0.01)
 
 
 def test_bundle_counts_linear(small_inst):

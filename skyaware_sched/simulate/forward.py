@@ -4,7 +4,8 @@
 model"). For an instrument it prepares, once,
 
 * the continuum electrons per extracted pixel of a V = 0 solar-type star in the standard
-  exposure: photon flux (CALSPEC Sun scaled to V = 0) x collecting area x extinction at the
+  exposure: continuum photon flux (CALSPEC Sun scaled to V = 0, divided by the spectrum's
+  own line blanketing at CALSPEC's 10 A resolution) x collecting area x extinction at the
   reference airmass x fibre injection with seeing x throughput x blaze x pixel width x time;
 * the same for a sky of 0 V mag/arcsec^2 filling the fibre: x fibre solid angle, without
   extinction or injection loss;
@@ -140,12 +141,33 @@ class ForwardModel:
         return self.format.blaze()
 
     @cached_property
+    def line_blanketing(self) -> np.ndarray:
+        """(n_orders, n_pix) the normalised spectrum averaged at the SED's resolution
+        (Gaussian of 10 A FWHM, CALSPEC's): the CALSPEC flux is the line-blanketed mean
+        flux, so the continuum under the lines is CALSPEC / this (otherwise the lines would
+        be counted twice and a "V = 0" star would come out ~0.1 mag faint)."""
+        from scipy.ndimage import gaussian_filter1d
+
+        glob_wave = self.format.global_wave
+        norm = 1.0 - self._operator.absorption(0.0)[0]
+        step = 1.0  # A
+        grid = np.arange(glob_wave[0], glob_wave[-1] + step, step)
+        edges = np.concatenate([[grid[0] - 0.5 * step], grid + 0.5 * step])
+        idx = np.clip(np.searchsorted(edges, glob_wave) - 1, 0, grid.size - 1)
+        sums = np.bincount(idx, weights=norm, minlength=grid.size)
+        counts = np.bincount(idx, minlength=grid.size)
+        good = counts > 0
+        binned = np.interp(grid, grid[good], sums[good] / counts[good])
+        smooth = gaussian_filter1d(binned, phot.CALSPEC_FWHM_A / step / 2.354820045, mode="nearest")
+        return np.interp(self.wave, grid, smooth)
+
+    @cached_property
     def _unit_electrons(self) -> np.ndarray:
         """(n_orders, n_pix) electrons per pixel of a V = 0 solar continuum entering the
-        instrument (area x throughput x blaze x pixel width x exposure), before any
-        extinction / injection (star) or solid angle (sky)."""
+        instrument (continuum photon flux x area x throughput x blaze x pixel width x
+        exposure), before any extinction / injection (star) or solid angle (sky)."""
         w = self.wave
-        return (phot.photon_flux_density_v0(w) * self.format.pixel_width_A
+        return (phot.photon_flux_density_v0(w) / self.line_blanketing * self.format.pixel_width_A
                 * self.instrument.collecting_area_cm2 * self.instrument.throughput
                 * self.blaze * self.exptime_s)
 

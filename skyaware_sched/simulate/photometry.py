@@ -29,6 +29,7 @@ H_ERG_S = 6.62607015e-27  # Planck constant, erg s
 C_A_S = 2.99792458e18  # speed of light, A/s
 SUN_V_MAG = -26.76  # apparent V of the Sun, Vega system (Willmer 2018, Table 3)
 V_REF_WAVE_A = 5500.0  # reference wavelength for seeing and extinction (A)
+CALSPEC_FWHM_A = 10.0  # resolution of the CALSPEC solar spectrum in the optical (its FWHM column)
 
 
 # --------------------------------------------------------------------------------------
@@ -37,7 +38,8 @@ V_REF_WAVE_A = 5500.0  # reference wavelength for seeing and extinction (A)
 
 @lru_cache(maxsize=1)
 def calspec_sun() -> tuple[np.ndarray, np.ndarray]:
-    """CALSPEC solar reference spectrum at 1 AU: (wavelength A, F_lambda erg/s/cm^2/A)."""
+    """CALSPEC solar reference spectrum at 1 AU: (air wavelength A, F_lambda erg/s/cm^2/A),
+    10 A resolution in the optical (Neckel & Labs 1984 data, 4100-8700 A)."""
     import solar
     from astropy.io import fits
 
@@ -45,9 +47,11 @@ def calspec_sun() -> tuple[np.ndarray, np.ndarray]:
                         "stis-sun_reference_stis_002.fits")
     with fits.open(path) as hdul:
         data = hdul[1].data
-        wave = np.asarray(data["WAVELENGTH"], dtype=float)
+        wave = np.asarray(data["WAVELENGTH"], dtype=float)  # vacuum (file header)
         flux = np.asarray(data["FLUX"], dtype=float)
-    return wave, flux
+    from .spectra import vacuum_to_air
+
+    return vacuum_to_air(wave), flux
 
 
 @lru_cache(maxsize=1)
