@@ -147,6 +147,16 @@ def test_bad_parameters_refused(mini_inst):
         ForwardModel(mini_inst, airmass=0.5)
     with pytest.raises(InputError):
         ForwardModel(mini_inst, seeing_arcsec=-1)
+    with pytest.raises(InputError):
+        ForwardModel(mini_inst, oversample=1)
+    with pytest.raises(InputError):
+        ForwardModel(mini_inst, psf="airy")
+    with pytest.raises(InputError):
+        ForwardModel(mini_inst, sky_fibre_star_leak=0.5)
     m = ForwardModel(mini_inst)
     with pytest.raises(InputError):
         m.sky_template([150.0])
+    with pytest.raises(InputError):
+        ForwardModel("expres").sky_fibre_template([0.0])  # no sky fibre
+    with pytest.raises(InputError):
+        ForwardModel("kpf").bundle_counts(20.0)  # no fibre bundles

@@ -113,6 +113,12 @@ class ForwardModel:
         self.dtype = np.dtype(dtype)
         if self.dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
             raise InputError("dtype must be float64 or float32", field="dtype")
+        if not (isinstance(oversample, (int, np.integer)) and 2 <= oversample <= 64):
+            raise InputError(f"oversample must be an integer in [2, 64], got {oversample!r}",
+                             field="oversample")
+        if not (0.0 < max_shift_kms <= 1000.0):
+            raise InputError(f"max_shift_kms must be in (0, 1000], got {max_shift_kms}",
+                             field="max_shift_kms")
         self.spectrum: Spectrum = resolve_spectrum(spectrum)
         self.format = EchelleFormat.from_instrument(inst)
         self.oversample = int(oversample)
