@@ -1,0 +1,74 @@
+"""``skyaware-sched audit``: predicted solar contamination of the epochs of an RV time series
+(flags, bias, corrected RVs), written as audit.csv, targets.csv and a report with figures."""
+from __future__ import annotations
+
+
+def register(sub):
+    p = sub.add_parser("audit", help="audit an existing RV time series for solar "
+                       "contamination (per-epoch bias, flags, corrected RVs, report)")
+    p.add_argument("--epochs", required=True,
+                   help="epochs CSV/ECSV: target, time (mid-exposure ISO UTC) or jd / mjd / "
+                   "bjd / rjd, exptime_s, optional rv_ms, rv_err_ms, sky_sb, seeing, "
+                   "instrument, site (DACE rjd/vrad/svrad/texp/ins_name accepted); see "
+                   "docs/audit.md")
+    p.add_argument("--targets", default=None,
+                   help="target CSV/ECSV the epochs' target names are matched to (default: "
+                   "the bundled demo list; rows may carry their own ra, dec, vmag, rv_kms)")
+    p.add_argument("--instrument", default=None,
+                   help="instrument id for rows without an instrument column value "
+                   "(e.g. neid-hr)")
+    p.add_argument("--method", default=None,
+                   help="correction method for rows without one (default: none)")
+    p.add_argument("--budget", type=float, default=0.10,
+                   help="contamination-error budget per exposure, m/s (default 0.10)")
+    p.add_argument("--site", default=None,
+                   help="site id for rows without one (default: the instrument's site)")
+    p.add_argument("--exptime", type=float, default=None,
+                   help="exposure time (s) for rows without one")
+    p.add_argument("--time-at", choices=["mid", "start"], default="mid",
+                   help="the file's times are mid-exposure (default) or exposure start")
+    p.add_argument("--at-risk-fraction", type=float, default=0.5,
+                   help="an epoch above this fraction of the budget is 'at risk' (0.5)")
+    p.add_argument("--table", default=None,
+                   help="an error-table .npz to use for every epoch instead of the packaged "
+                   "tables")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    import astropy.units as u
+
+    from ..audit import audit_epochs, write_report
+    from ..errors import InputError
+
+    if not args.budget > 0:
+        raise InputError(f"--budget must be > 0 m/s, got {args.budget:g}", field="--budget")
+    table = None
+    if args.table:
+        from pathlib import Path
+
+        from ..tables import ErrorTable
+
+        if not Path(args.table).is_file():
+            raise InputError("error-table file not found", file=args.table, field="--table")
+        table = ErrorTable.from_file(args.table)
+    result = audit_epochs(args.epochs, args.targets, instrument=args.instrument,
+                          method=args.method, budget=args.budget * u.m / u.s, site=args.site,
+                          exptime_s=args.exptime, time_at=args.time_at,
+                          at_risk_fraction=args.at_risk_fraction, table=table)
+    paths = write_report(result, args.out, plots=not args.no_plots)
+    s = result.targets
+    print(f"# {len(result.epochs)} epochs, {len(s)} target(s); budget "
+          f"{100 * args.budget:.3g} cm/s; written to {args.out}: "
+          f"{', '.join(p.name for p in paths)}")
+    print(f"{'target':<20} {'epochs':>6} {'safe':>5} {'risk':>5} {'over':>5} "
+          f"{'max|bias| m/s':>13} {'wrms before':>11} {'after':>9}")
+    for _, r in s.iterrows():
+        print(f"{str(r['target']):<20} {r['n_epochs']:>6} {r['n_safe']:>5} {r['n_at_risk']:>5} "
+              f"{r['n_over_budget']:>5} {r['max_abs_bias_ms']:>13.4g} "
+              f"{r['wrms_before_ms']:>11.4g} {r['wrms_after_ms']:>9.4g}")
+    if result.meta["ignored_columns"]:
+        print(f"# ignored columns: {', '.join(result.meta['ignored_columns'])}")
+    return 0
