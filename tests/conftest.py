@@ -22,3 +22,23 @@ def no_network(monkeypatch):
     monkeypatch.setattr(socket, "create_connection", guard)
     monkeypatch.setattr(socket, "getaddrinfo", guard)
     yield
+
+
+@pytest.fixture(scope="session")
+def analytic_table():
+    """The ANALYTIC peak-pulling test table of test_tables.py (test data, never shipped)."""
+    from skyaware_sched.tables import ErrorTable
+    from test_tables import make_analytic
+
+    return ErrorTable(*make_analytic())
+
+
+def demo_targets_between(ra_lo_h: float, ra_hi_h: float, n: int):
+    """The first ``n`` demo stars with RA in (ra_lo_h, ra_hi_h) hours (e.g. up in March)."""
+    import numpy as np
+
+    from skyaware_sched.targets import demo_targets
+
+    demo = demo_targets()
+    ra_h = demo.coords.ra.hour
+    return demo[np.flatnonzero((ra_h > ra_lo_h) & (ra_h < ra_hi_h))[:n]]

@@ -11,24 +11,19 @@ from skyaware_sched import InputError
 from skyaware_sched.constraints import SolarContaminationConstraint
 from skyaware_sched.forecast import forecast_exposures, night_window
 from skyaware_sched.sites import load_site
-from skyaware_sched.tables import ErrorTable
-from skyaware_sched.targets import demo_targets
-from test_tables import make_analytic
+from conftest import demo_targets_between
 
 NIGHT = "2027-03-20"
 
 
 @pytest.fixture(scope="module")
-def table():
-    arrays, meta = make_analytic()
-    return ErrorTable(arrays, meta)
+def table(analytic_table):
+    return analytic_table
 
 
 @pytest.fixture(scope="module")
 def targets():
-    demo = demo_targets()
-    ra_h = demo.coords.ra.hour
-    return demo[np.flatnonzero((ra_h > 7) & (ra_h < 14))[:6]]
+    return demo_targets_between(7, 14, 6)  # up in March
 
 
 def _fixed(targets):

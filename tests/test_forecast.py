@@ -16,25 +16,21 @@ from skyaware_sched import InputError
 from skyaware_sched.forecast import Conditions, forecast_exposures, night_slots, night_window
 from skyaware_sched.sites import load_site
 from skyaware_sched.sky.units import nl_to_sb, sb_to_nl
-from skyaware_sched.tables import ErrorTable
-from skyaware_sched.targets import demo_targets, read_targets
-from test_tables import make_analytic
+from skyaware_sched.targets import read_targets
+from conftest import demo_targets_between
 
 NIGHT = "2027-03-20"  # waxing gibbous Moon (full on 2027-03-22), up most of the night
 STEP = 10 * u.min
 
 
 @pytest.fixture(scope="module")
-def table():
-    arrays, meta = make_analytic()
-    return ErrorTable(arrays, meta)
+def table(analytic_table):
+    return analytic_table
 
 
 @pytest.fixture(scope="module")
 def targets():
-    demo = demo_targets()
-    ra_h = demo.coords.ra.hour
-    return demo[np.flatnonzero((ra_h > 6) & (ra_h < 16))[:10]]  # up in March
+    return demo_targets_between(6, 16, 10)  # up in March
 
 
 @pytest.fixture(scope="module")

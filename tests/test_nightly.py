@@ -15,9 +15,8 @@ from skyaware_sched import InputError
 from skyaware_sched.cli import main
 from skyaware_sched.nightly import plan_night, summary_text, write_outputs
 from skyaware_sched.queue import check_result
-from skyaware_sched.tables import ErrorTable
 from skyaware_sched.targets import demo_targets
-from test_tables import make_analytic
+from conftest import demo_targets_between
 
 NIGHT = "2027-03-20"
 REQUIRED_EXPOSURE_KEYS = {"target", "start_utc", "end_utc", "exptime_s", "altitude_deg",
@@ -26,15 +25,13 @@ REQUIRED_EXPOSURE_KEYS = {"target", "start_utc", "end_utc", "exptime_s", "altitu
 
 
 @pytest.fixture(scope="module")
-def table():
-    return ErrorTable(*make_analytic())
+def table(analytic_table):
+    return analytic_table
 
 
 @pytest.fixture(scope="module")
 def targets():
-    demo = demo_targets()
-    ra_h = demo.coords.ra.hour
-    return demo[np.flatnonzero((ra_h > 5) & (ra_h < 17))[:14]]
+    return demo_targets_between(5, 17, 14)  # up in March
 
 
 @pytest.fixture(scope="module")
