@@ -137,6 +137,9 @@ def test_options_mismatch_leak_reddening(mini_inst):
                      sky_sed_slope=1.0)
     assert np.allclose(m.sky_fibre_template([0.0]), 0.9 * m.sky_template([0.0]))
     assert np.allclose(m.sky_fibre_star_template(), 1e-4 * m.star_template())
+    p = ForwardModel(mini_inst, sky_fibre_star_leak="psf")
+    ratio = p.sky_fibre_star_template() / p.star_template()
+    assert 1e-8 < ratio.min() < ratio.max() < 1e-6  # ~9e-8 / injection 0.48 for NEID HR
     # a redder sky of the same V: the model (solar) template is unchanged
     assert np.allclose(m.sky_model_template([0.0]), base.sky_template([0.0]))
     assert not np.allclose(m.sky_template([0.0]), base.sky_template([0.0]))

@@ -19,7 +19,7 @@ Beyond-the-paper options (all default to the paper's ideal case):
 ``sky_fibre_throughput_ratio`` (the sky fibre's throughput relative to the science fibre),
 ``sky_fibre_star_leak`` (fraction of the star's science-fibre light that lands in the sky
 fibre's extracted spectrum: PSF wings at the fibre head plus cross-talk between traces,
-1e-5..1e-3 in Roy et al. sect. 3.3), ``sky_sed_slope`` (the real sky's SED is the solar
+1e-5..1e-3 in Roy et al. sect. 3.3; "psf" for the fibre-head PSF wing alone), ``sky_sed_slope`` (the real sky's SED is the solar
 one times (lambda/5500 A)^slope, renormalised to the same V; corrections that use a
 solar model then mismatch it: compare :meth:`sky_template` with :meth:`sky_model_template`).
 """
@@ -99,7 +99,11 @@ class ForwardModel:
         if not (0.0 <= ratio <= 2.0):
             raise InputError("sky_fibre_throughput_ratio must be in [0, 2]",
                              field="sky_fibre_throughput_ratio")
-        if not (0.0 <= sky_fibre_star_leak < 0.1):
+        if isinstance(sky_fibre_star_leak, str):
+            if sky_fibre_star_leak != "psf":
+                raise InputError("sky_fibre_star_leak must be a number in [0, 0.1) or 'psf'",
+                                 field="sky_fibre_star_leak")
+        elif not (0.0 <= sky_fibre_star_leak < 0.1):
             raise InputError("sky_fibre_star_leak must be in [0, 0.1)", field="sky_fibre_star_leak")
         if not (-10.0 <= sky_sed_slope <= 10.0):
             raise InputError("sky_sed_slope must be in [-10, 10]", field="sky_sed_slope")
@@ -108,7 +112,8 @@ class ForwardModel:
         self.psf_model = psf or inst.psf_model
         phot.make_psf(self.psf_model, 1.0)  # validates the name
         self.sky_fibre_throughput_ratio = ratio
-        self.sky_fibre_star_leak = float(sky_fibre_star_leak)
+        self.sky_fibre_star_leak = (sky_fibre_star_leak if isinstance(sky_fibre_star_leak, str)
+                                    else float(sky_fibre_star_leak))
         self.sky_sed_slope = float(sky_sed_slope)
         self.dtype = np.dtype(dtype)
         if self.dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
@@ -308,8 +313,20 @@ class ForwardModel:
     def sky_fibre_star_template(self) -> np.ndarray:
         """(n_orders, n_pix) electrons in the sky fibre from a V = 0 star leaking in
         (``sky_fibre_star_leak`` x star template; the star's lines at the star's velocity).
-        Multiply by star_scale(V) and add to the sky-fibre spectrum."""
+        Multiply by star_scale(V) and add to the sky-fibre spectrum. With
+        ``sky_fibre_star_leak="psf"`` the leak is the seeing PSF's wing on the sky fibre's
+        face (:meth:`psf_leak_fraction`, wavelength by wavelength), the fibre-head part only."""
+        if self.sky_fibre_star_leak == "psf":
+            return self._psf_leak_curve / self.injection * self.star_template()
         return self.sky_fibre_star_leak * self.star_template()
+
+    @cached_property
+    def _psf_leak_curve(self) -> np.ndarray:
+        """(n_orders, n_pix) PSF leak fraction onto the sky fibre (smooth in wavelength)."""
+        w = self.wave
+        nodes = np.geomspace(float(w.min()), float(w.max()), 12)
+        vals = [self.psf_leak_fraction(wave_A=float(x)) for x in nodes]
+        return np.interp(w, nodes, vals)
 
     def bundle_counts(self, sky_sb, exptime_s: float | None = None) -> BundleCounts:
         """Broadband V counts of a solar-type sky of ``sky_sb`` (V mag/arcsec^2) in the
