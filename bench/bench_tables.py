@@ -56,12 +56,15 @@ def scipy_lookup(table, rgis, V, S, D):
 
 
 def best_of(fn, repeat):
-    best = np.inf
+    """Best wall time and best CPU time (the CPU time is robust to a shared, busy machine;
+    numpy runs these loops on one core, so on an idle machine both agree)."""
+    best, best_cpu = np.inf, np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         best = min(best, time.perf_counter() - t0)
-    return best
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return best, best_cpu
 
 
 def main(argv=None):
@@ -87,22 +90,29 @@ def main(argv=None):
     S = rng.uniform(14, 24, n)
     D = rng.uniform(-60, 60, n)
     table.lookup(V[:1000], S[:1000], D[:1000])  # warm up
-    t_ours = best_of(lambda: table.lookup(V, S, D), args.repeat)
-    t_exp = best_of(lambda: table.lookup(V, S, D, exptime_s=900.0), args.repeat)
+    t_ours, c_ours = best_of(lambda: table.lookup(V, S, D), args.repeat)
+    t_exp, c_exp = best_of(lambda: table.lookup(V, S, D, exptime_s=900.0), args.repeat)
     rgis = {name: RegularGridInterpolator((table.vmag, table.sky_sb, table.dv_kms),
                                           table.arrays[name].astype(np.float64))
             for name in table.fields}
-    t_scipy = best_of(lambda: scipy_lookup(table, rgis, V, S, D), max(1, args.repeat // 2))
+    t_scipy, c_scipy = best_of(lambda: scipy_lookup(table, rgis, V, S, D),
+                               max(1, args.repeat // 2))
     ours = table.lookup(V, S, D)
     _, _, ref_total = scipy_lookup(table, rgis, V, S, D)
     rel = np.max(np.abs(ours.total_ms - ref_total) / np.maximum(np.abs(ref_total), 1e-12))
     shape = "x".join(str(s) for s in table.shape)
     print(f"table: {label}, grid {shape}, fields {list(table.fields)}")
     print(f"query: {n} random points (V 0-16, sky 14-24, dv -60..60 km/s)")
-    print(f"skyaware lookup       : {t_ours * 1e3:8.1f} ms  {n / t_ours / 1e6:7.2f} M lookups/s")
-    print(f"  with exptime_s      : {t_exp * 1e3:8.1f} ms  {n / t_exp / 1e6:7.2f} M lookups/s")
-    print(f"scipy RGI (baseline)  : {t_scipy * 1e3:8.1f} ms  {n / t_scipy / 1e6:7.2f} M lookups/s")
-    print(f"speed-up over scipy   : {t_scipy / t_ours:8.1f} x")
+    import os
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; best of "
+          f"{args.repeat}: wall time, and CPU time of this process")
+    for label_, (t, c) in (("skyaware lookup", (t_ours, c_ours)),
+                           ("  with exptime_s", (t_exp, c_exp)),
+                           ("scipy RGI (baseline)", (t_scipy, c_scipy))):
+        print(f"{label_:<22}: wall {t * 1e3:7.1f} ms {n / t / 1e6:6.2f} M/s | "
+              f"cpu {c * 1e3:7.1f} ms {n / c / 1e6:6.2f} M/s")
+    print(f"speed-up over scipy   : {t_scipy / t_ours:6.1f} x (wall), "
+          f"{c_scipy / c_ours:6.1f} x (cpu)")
     print(f"max rel. difference of total_ms vs scipy: {rel:.2e} (float32 vs float64)")
 
 

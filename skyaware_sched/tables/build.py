@@ -24,18 +24,17 @@ FIELD_LAWS = {
                     doc="signed bias / rho**p: linear in the flux ratio rho uncorrected "
                         "(FACTS 2)"),
     "var_sky_photon_ms2": dict(name="var_sky_photon_norm", unit="(m/s)^2", star_power=-1.0,
-                               rho_power=1.0, exptime_power=-1.0, interpolation="log",
-                               doc="ln(sky photon variance (science + sky fibre, bundle) / "
-                                   "(rho**p / F_star))"),
+                               rho_power=1.0, exptime_power=-1.0, interpolation="log_vmag_sky",
+                               doc="sky photon variance (science + sky fibre, bundle) / "
+                                   "(rho**p / F_star)"),
     "var_read_ms2": dict(name="var_read_norm", unit="(m/s)^2", star_power=-2.0, rho_power=0.0,
-                         exptime_power=-2.0, interpolation="log",
-                         doc="ln(read-noise variance / (rho**p / F_star^2))"),
+                         exptime_power=-2.0, interpolation="log_vmag_sky",
+                         doc="read-noise variance / (rho**p / F_star^2)"),
     "var_star_ms2": dict(name="var_star_norm", unit="(m/s)^2", star_power=-1.0, rho_power=0.0,
-                         exptime_power=-1.0, interpolation="log",
-                         doc="ln(star-photon variance a correction mixes in / "
-                             "(rho**p / F_star))"),
+                         exptime_power=-1.0, interpolation="log_vmag_sky",
+                         doc="star-photon variance a correction mixes in / "
+                             "(rho**p / F_star)"),
 }
-_LOG_FLOOR = 1e-300
 
 
 def _flux(mag):
@@ -49,7 +48,7 @@ def measure_rho_power(base: np.ndarray, rho: np.ndarray, *, default: float) -> f
     (n_vmag, n_sky, 1). Uses the two smallest-rho cells (brightest star, faintest skies);
     rounded to the nearest integer when within 0.1 of it; ``default`` if not measurable.
     """
-    amp = np.max(np.abs(base), axis=2)
+    amp = np.nanmax(np.abs(base), axis=2)
     r = rho[..., 0]
     flat = np.argsort(r, axis=None)[:2]
     (i0, j0), (i1, j1) = (np.unravel_index(k, r.shape) for k in flat)
@@ -102,36 +101,55 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
     V = vmag[:, None, None]
     S = sky_sb[None, :, None]
     arrays = {"vmag": vmag, "sky_sb": sky_sb, "dv_kms": dv_kms}
+    # cells the simulator could not compute sensibly (its fit diverges where the sky
+    # outshines the star): non-finite values, a bias beyond the sky's own lines (|bias| >
+    # max|dv| + the 25 km/s CCF half-window) or a sigma above 100 km/s; stored as NaN
+    variances_ms2 = {k: (None if v is None else
+                         np.broadcast_to(np.asarray(v, dtype=np.float64), shape))
+                     for k, v in variances_ms2.items()}
+    bad = ~np.isfinite(bias) | (np.abs(bias) > 1e3 * (np.max(np.abs(dv_kms)) + 25.0))
+    for v in variances_ms2.values():
+        if v is not None:
+            bad |= ~np.isfinite(v) | (v > 1e10) | (v < 0)
+    if sigma_ms is not None:
+        bad |= ~np.isfinite(np.asarray(sigma_ms, dtype=np.float64))
+    invalid = np.argwhere(bad)
+    if bad.any():
+        bias = np.where(bad, np.nan, bias)
+        variances_ms2 = {k: (None if v is None else np.where(bad, np.nan, v))
+                         for k, v in variances_ms2.items()}
     fields = []
     total_var = np.zeros(shape)
     rho = _flux(S) / _flux(V)
+    all_var = sum(np.asarray(v, dtype=np.float64) for v in variances_ms2.values()
+                  if v is not None)
+    negligible = 1e-12 * float(np.nanmax(all_var)) if np.ndim(all_var) else 0.0
     for key in ("bias_ms", "var_sky_photon_ms2", "var_read_ms2", "var_star_ms2"):
         value = bias if key == "bias_ms" else variances_ms2.get(key)
         if value is None:
             continue
         value = np.broadcast_to(np.asarray(value, dtype=np.float64), shape)
-        if not np.all(np.isfinite(value)):
-            raise InputError(f"{key} has non-finite values", field=key)
         if key != "bias_ms":
-            if np.any(value < 0):
-                raise InputError(f"{key} has negative variances", field=key)
             total_var = total_var + value
-            if not np.any(value > 0):
+            # a component negligible everywhere (< 1e-12 of the total) is not stored
+            if not np.nanmax(value) > negligible:
                 continue
         law = dict(FIELD_LAWS[key])
         base = value / _flux(V) ** law["star_power"]          # a function of (rho, dv)
         p = measure_rho_power(base, rho, default=law["rho_power"])
         law["rho_power"] = p
         norm = base / rho ** p
-        if law["interpolation"] == "log":
-            norm = np.log(np.maximum(norm, _LOG_FLOOR))
+        if law["interpolation"] == "log_vmag_sky":
+            # strictly positive for log interpolation: floor at 1e-25 of the field's maximum
+            top = float(np.nanmax(norm))
+            norm = np.where(np.isnan(norm), np.nan, np.maximum(norm, max(top * 1e-25, 1e-37)))
         arrays[law["name"]] = norm.astype(np.float32)
         star_power = law.pop("star_power")
         fields.append({"quantity": key, "star_flux_power": star_power - p,
                        "sky_flux_power": p, **law})
     if sigma_ms is not None:
-        sig = np.asarray(sigma_ms, dtype=np.float64)
-        dev = np.abs(np.sqrt(total_var) - sig)
+        sig = np.where(bad, np.nan, np.asarray(sigma_ms, dtype=np.float64))
+        dev = np.nan_to_num(np.abs(np.sqrt(total_var) - sig))
         if np.any(dev > 1e-3 * np.maximum(sig, 1e-12) + 1e-9):
             raise InputError("variance components do not add up to sigma_ms^2", field="sigma_ms")
     floor = np.asarray(floor_ms, dtype=np.float64)
@@ -140,7 +158,7 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
         if np.any(spread > 1e-6 * np.nanmax(floor, axis=(1, 2))):
             raise InputError("floor_ms depends on sky or dv; it must be the star's own noise",
                              field="floor_ms")
-        floor = floor[:, 0, 0]
+        floor = np.nanmax(floor, axis=(1, 2))
     if floor.shape != (vmag.size,):
         raise InputError(f"floor_ms has shape {floor.shape}", field="floor_ms")
     arrays[FLOOR_ARRAY] = floor.astype(np.float32)
@@ -151,7 +169,273 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
         "floor_model": fit_floor_model(vmag, floor),
         "simulator": simulator, "engine": engine, "seed": int(seed),
         "realizations": int(realizations), "package_version": __version__, "source": source,
+        "invalid_cells": {
+            "count": int(len(invalid)),
+            "vmag_sky_dv": [[float(vmag[i]), float(sky_sb[j]), float(dv_kms[k])]
+                            for i, j, k in invalid[:200]],
+            "doc": "cells the simulator failed on or returned non-physical values for (its "
+                   "fit diverges where the sky outshines the star): NaN, flagged NO_DATA"},
     }
     if extra_metadata:
         metadata.update(extra_metadata)
     return arrays, metadata
+
+
+# -- generation from the simulator -----------------------------------------------------------
+BUILD_CONFIG = "build_config.toml"
+
+
+def dv_axis(inner_halfwidth_kms: float = 15.0, inner_step_kms: float = 0.25,
+            outer_max_kms: float = 60.0, outer_step_kms: float = 1.0) -> np.ndarray:
+    """Piecewise-uniform dv nodes: fine within |dv| <= inner_halfwidth, coarse beyond."""
+    n_in = int(round(inner_halfwidth_kms / inner_step_kms))
+    inner = np.arange(-n_in, n_in + 1) * inner_step_kms
+    n_out = int(round((outer_max_kms - inner_halfwidth_kms) / outer_step_kms))
+    outer = inner_halfwidth_kms + np.arange(1, n_out + 1) * outer_step_kms
+    return np.concatenate([-outer[::-1], inner, outer])
+
+
+def _axis_from(spec, name) -> np.ndarray:
+    try:
+        start, stop, step = (float(x) for x in spec)
+    except (TypeError, ValueError):
+        raise InputError("expected [start, stop, step]", field=f"grid.{name}") from None
+    if step <= 0 or stop <= start:
+        raise InputError("need stop > start and step > 0", field=f"grid.{name}")
+    n = int(round((stop - start) / step))
+    return start + np.arange(n + 1) * step
+
+
+class BuildConfig:
+    """What to generate: grid, engine, realizations, seed, instruments, methods.
+
+    Read from ``error_tables/build_config.toml`` (the provenance of the shipped tables) or
+    a user file with the same fields.
+    """
+
+    def __init__(self, data: dict, source: str = ""):
+        self.data = data
+        self.source = source
+        grid = data.get("grid", {})
+        sim = data.get("simulation", {})
+        self.vmag = _axis_from(grid.get("vmag", [0.0, 16.0, 1.0]), "vmag")
+        self.sky_sb = _axis_from(grid.get("sky_sb", [14.0, 24.0, 1.0]), "sky_sb")
+        dv = grid.get("dv_kms", {})
+        self.dv_kms = dv_axis(float(dv.get("inner_halfwidth", 15.0)),
+                              float(dv.get("inner_step", 0.25)),
+                              float(dv.get("outer_max", 60.0)),
+                              float(dv.get("outer_step", 1.0)))
+        self.engine = str(sim.get("engine", "fast"))
+        self.realizations = int(sim.get("realizations", 1000))
+        self.seed = int(sim.get("seed", 0))
+        self.dv_chunk = int(sim.get("dv_chunk", 16))
+        if self.dv_chunk < 1:
+            raise InputError("dv_chunk must be >= 1", field="simulation.dv_chunk")
+        sel = data.get("tables", {})
+        self.instruments = list(sel.get("instruments", []))
+        self.methods = list(sel.get("methods", []))
+
+    @classmethod
+    def read(cls, path=None) -> "BuildConfig":
+        from importlib import resources
+
+        from ..config import read_toml
+        if path is None:
+            import tomllib
+            res = resources.files("skyaware_sched.error_tables").joinpath(BUILD_CONFIG)
+            return cls(tomllib.loads(res.read_text()), source=f"error_tables/{BUILD_CONFIG}")
+        return cls(read_toml(path), source=str(path))
+
+    def as_dict(self) -> dict:
+        return {"vmag": self.vmag.tolist(), "sky_sb": self.sky_sb.tolist(),
+                "dv_kms": self.dv_kms.tolist(), "engine": self.engine,
+                "realizations": self.realizations, "seed": self.seed,
+                "dv_chunk": self.dv_chunk, "source": self.source}
+
+
+def chunk_seed(seed: int, i_chunk: int) -> int:
+    """Seed of dv chunk ``i_chunk``: ``SeedSequence(seed, spawn_key=(i_chunk,))``.
+
+    The simulator derives each cell's stream from it and the cell's indices in the chunk
+    (``SeedSequence(chunk_seed, spawn_key=(i_vmag, i_sky, i_dv_in_chunk))``, simulate/noise.py),
+    and the chunking is fixed by the config (``dv_chunk``), so every cell's random numbers
+    depend only on (seed, its grid indices): any worker count or schedule, local or Dask,
+    gives bit-identical tables.
+    """
+    ss = np.random.SeedSequence(int(seed), spawn_key=(int(i_chunk),))
+    return int(ss.generate_state(1, dtype=np.uint64)[0])
+
+
+_GRID_KEYS = ("bias_ms", "sigma_ms", "floor_ms", "var_sky_photon_ms2", "var_read_ms2",
+              "var_star_ms2")
+_CELL_METADATA = ("seed", "floor_photon_fraction")
+
+
+def _simulate_chunk(task: dict) -> dict:
+    """Every V x sky cell of one dv chunk, for every method (a picklable task).
+
+    The simulator caches the instrument set-up and the per-dv terms in the worker process,
+    so the methods of one chunk share them and no two chunks repeat them.
+    """
+    from ..simulate import simulate_grid
+
+    out = {"i_chunk": task["i_chunk"], "methods": {}}
+    V, S, D = (np.asarray(task[k], dtype=np.float64) for k in ("vmag", "sky_sb", "dv_kms"))
+    seed = chunk_seed(task["seed"], task["i_chunk"])
+    for method in task["methods"]:
+        call = lambda v, s, d: simulate_grid(  # noqa: E731
+            task["instrument"], method, v, s, d, engine=task["engine"],
+            realizations=task["realizations"], seed=seed)
+        try:
+            grid = call(V, S, D)
+            res = {k: np.asarray(getattr(grid, k), dtype=np.float64) for k in _GRID_KEYS}
+            meta = grid.metadata
+            failed = []
+        except np.linalg.LinAlgError:
+            # the simulator's batched fit can fail where the sky outshines the star; redo
+            # cell by cell and leave NaN (flagged NO_DATA on lookup) where it still fails
+            res, meta, failed = _cell_by_cell(call, V, S, D)
+        res["metadata"] = {k: v for k, v in meta.items() if k not in _CELL_METADATA}
+        res["failed"] = failed
+        out["methods"][method] = res
+    return out
+
+
+def _cell_by_cell(call, V, S, D):
+    res = {k: np.full((V.size, S.size, D.size), np.nan) for k in _GRID_KEYS}
+    meta, failed = None, []
+    for i, v in enumerate(V):
+        for j, s in enumerate(S):
+            for k, d in enumerate(D):
+                try:
+                    g = call(V[i:i + 1], S[j:j + 1], D[k:k + 1])
+                except np.linalg.LinAlgError:
+                    failed.append([float(v), float(s), float(d)])
+                    continue
+                for key in _GRID_KEYS:
+                    res[key][i, j, k] = np.asarray(getattr(g, key), dtype=np.float64)[0, 0, 0]
+                meta = meta or g.metadata
+    return res, meta or {}, failed
+
+
+def _run_tasks(fn, tasks: list[dict], *, scheduler=None, max_workers=None) -> list[dict]:
+    """Run tasks locally (processes) or on a Dask distributed cluster; results in order."""
+    if scheduler is not None:
+        from dask.distributed import Client
+
+        if isinstance(scheduler, str):
+            with Client(scheduler) as client:
+                return client.gather(client.map(fn, tasks, pure=False))
+        return scheduler.gather(scheduler.map(fn, tasks, pure=False))
+    import os
+    workers = min(max_workers or os.cpu_count() or 1, len(tasks))
+    if workers <= 1:
+        return [fn(t) for t in tasks]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(fn, tasks))
+
+
+def build_instrument(instrument: str, config: BuildConfig, *, methods=None, scheduler=None,
+                     max_workers=None) -> dict:
+    """Simulate the tables of one instrument; ``{method: (arrays, metadata)}``.
+
+    ``scheduler``: None (local processes, ``max_workers``; 1 = in this process), a Dask
+    scheduler address, or a ``dask.distributed.Client``.
+    """
+    from ..cli._common import _jsonable
+    from ..instruments import load_instrument
+
+    inst = load_instrument(instrument)
+    methods = list(methods or inst.supported_methods)
+    for method in methods:
+        if method not in inst.supported_methods:
+            raise InputError(f"instrument '{inst.id}' does not support method '{method}' "
+                             f"(supported: {', '.join(inst.supported_methods)})",
+                             field="method")
+    dv = config.dv_kms
+    n = config.dv_chunk
+    tasks = [{"instrument": inst.id, "methods": methods, "vmag": config.vmag.tolist(),
+              "sky_sb": config.sky_sb.tolist(), "dv_kms": dv[i:i + n].tolist(),
+              "i_chunk": i // n, "engine": config.engine,
+              "realizations": config.realizations, "seed": config.seed}
+             for i in range(0, dv.size, n)]
+    chunks = _run_tasks(_simulate_chunk, tasks, scheduler=scheduler, max_workers=max_workers)
+    chunks.sort(key=lambda c: c["i_chunk"])
+    out = {}
+    for method in methods:
+        parts = [c["methods"][method] for c in chunks]
+        stack = {k: np.concatenate([p[k] for p in parts], axis=2) for k in _GRID_KEYS}
+        sim_meta = _jsonable(parts[0]["metadata"])
+        failed = [cell for p in parts for cell in p["failed"]]
+        exptime = float(sim_meta.get("exptime_s") or inst.exptime_s)
+        out[method] = assemble_table(
+            instrument=inst.id, method=method, vmag=config.vmag, sky_sb=config.sky_sb,
+            dv_kms=dv, bias_ms=stack["bias_ms"],
+            variances_ms2={k: stack[k] for k in ("var_sky_photon_ms2", "var_read_ms2",
+                                                 "var_star_ms2")},
+            floor_ms=stack["floor_ms"], sigma_ms=stack["sigma_ms"], exptime_s=exptime,
+            simulator=sim_meta, engine=config.engine, seed=config.seed,
+            realizations=config.realizations, source="simulate_grid",
+            extra_metadata={"instrument_parameters": _jsonable(inst.as_dict()),
+                            "seed_rule": "dv chunk c of dv_chunk nodes simulated with seed "
+                                         "SeedSequence(seed, spawn_key=(c,)); the simulator "
+                                         "spawns (i_vmag, i_sky, i_dv_in_chunk) from it",
+                            "build_config": config.as_dict(),
+                            "simulator_errors": len(failed)})
+    return out
+
+
+def build_table(instrument: str, method: str, config: BuildConfig, *, scheduler=None,
+                max_workers=None):
+    """One table: ``(arrays, metadata)`` ready for ``write_table_file``."""
+    return build_instrument(instrument, config, methods=[method], scheduler=scheduler,
+                            max_workers=max_workers)[method]
+
+
+def build_tables(config: BuildConfig, out_dir, *, instruments=None, methods=None,
+                 scheduler=None, max_workers=None, log=print) -> list[dict]:
+    """Build every selected instrument x supported method; write files and ``index.json``."""
+    import time
+    from pathlib import Path
+
+    from ..instruments import instrument_ids, load_instrument
+    from .format import canonical_json, write_table_file
+    from .lookup import table_filename
+
+    out_dir = Path(out_dir)
+    ids = list(instruments or config.instruments or instrument_ids())
+    done = []
+    for inst_id in ids:
+        inst = load_instrument(inst_id)
+        wanted = [m for m in inst.supported_methods
+                  if not (methods or config.methods) or m in (methods or config.methods)]
+        if not wanted:
+            continue
+        t0 = time.perf_counter()
+        tables = build_instrument(inst.id, config, methods=wanted, scheduler=scheduler,
+                                  max_workers=max_workers)
+        dt = time.perf_counter() - t0
+        for method, (arrays, meta) in tables.items():
+            path = out_dir / table_filename(inst.id, method)
+            checksum = write_table_file(path, arrays, meta)
+            log(f"{inst.id}/{method}: {path.name} {path.stat().st_size / 1e6:.2f} MB "
+                f"checksum {checksum[:12]}")
+            done.append({"instrument": inst.id, "method": method, "file": path.name,
+                         "checksum": checksum, "bytes": path.stat().st_size})
+        log(f"{inst.id}: {len(tables)} table(s) simulated in {dt:.1f} s")
+        for d in done[-len(tables):]:
+            d["instrument_seconds"] = round(dt, 1)
+    index_path = out_dir / "index.json"
+    index = {}
+    if index_path.exists():
+        import json
+        index = {(e["instrument"], e["method"]): e
+                 for e in json.loads(index_path.read_text()).get("tables", [])}
+    for d in done:
+        index[(d["instrument"], d["method"])] = {k: d[k] for k in
+                                                 ("instrument", "method", "file", "checksum")}
+    text = canonical_json({"tables": [index[k] for k in sorted(index)]}).decode()
+    index_path.write_text(text + "\n")
+    return done

@@ -10,8 +10,8 @@ instrument's standard exposure time ``t0`` and reference conditions):
   builder measures p at the grid's small-rho edge. ``bias_norm`` is then nearly flat in V
   and sky and interpolates accurately on a coarse magnitude grid (linearly);
 - the variance components of sigma (DESIGN.md, interfaces.md "Simulator grid API"), each
-  divided by its law and stored as a natural log (interpolated linearly in log, so any
-  power of rho is followed exactly): ``var_sky_photon`` ~ rho**p / F_star / t (p = 1),
+  divided by its law (interpolated linearly in dv, where a component can vanish like dv^2,
+  then linearly in ln across V and sky, so any power of rho is followed exactly): ``var_sky_photon`` ~ rho**p / F_star / t (p = 1),
   ``var_read`` ~ rho**p / F_star^2 / t^2, ``var_star`` ~ rho**p / F_star / t (p measured;
   components zero everywhere are absent). Since the simulator's means depend on (rho, dv)
   only and its noise terms on rho divided by F_star or F_star^2 (simulate/engines.py), these
@@ -23,8 +23,8 @@ Each field's flux and exposure-time exponents are part of the metadata (``fields
 lookup applies the law written in the file, not one hard-wired here.
 
 Lookup: trilinear interpolation of the normalised fields on the grid (custom index
-arithmetic, float32, chunked so temporaries stay in cache), then the flux laws applied with
-the REAL V and sky. Out-of-grid policy (documented in docs/tables.md; always flagged):
+arithmetic, float32, chunked so temporaries stay in cache; variances log-linear across V
+and sky), then the flux laws applied with the REAL V and sky. Out-of-grid policy (documented in docs/tables.md; always flagged):
 
 - V or sky outside the grid: the normalised fields are taken at the nearest grid edge and
   the physical laws above carry the value beyond it (bias ~ rho**p = 10**(-0.4 p (sky - V))
@@ -36,6 +36,9 @@ the REAL V and sky. Out-of-grid policy (documented in docs/tables.md; always fla
 - |dv| beyond the grid (``DV_FAR``): the bias is 0 (no overlap of the CCF peaks) and the
   variances take their values at the grid's |dv| edge (far field).
 - Non-finite inputs give NaN outputs and ``NONFINITE | UNSAFE``.
+- Cells the simulator could not compute (recorded in the metadata ``invalid_cells``; its
+  fit can diverge where the sky outshines the star) are NaN: outputs interpolated from them
+  are NaN and flagged ``NO_DATA | UNSAFE``.
 """
 from __future__ import annotations
 
@@ -49,7 +52,7 @@ import numpy as np
 from ..errors import InputError
 from .format import AXES, FLOOR_ARRAY, TableError, read_table_bytes, read_table_file
 
-_LN10_04 = np.float32(0.4 * np.log(10.0))
+_LOG2_10_04 = np.float32(0.4 * np.log2(10.0))  # 10**(-0.4 m) = 2**(-_LOG2_10_04 m)
 CHUNK = 1 << 15
 PACKAGE_DATA = "skyaware_sched.error_tables"
 
@@ -65,6 +68,7 @@ class LookupFlag(enum.IntFlag):
     DV_FAR = 16       #: |dv| beyond the grid: bias 0, far-field sigma
     UNSAFE = 32       #: outside the regime the extrapolation is valid in: do not schedule
     NONFINITE = 64    #: a non-finite input: outputs are NaN
+    NO_DATA = 128     #: the table has no simulated value here (NaN cell): outputs NaN
 
 
 def table_filename(instrument: str, method: str) -> str:
@@ -175,6 +179,7 @@ class ErrorTable:
         # the largest sky/star flux ratio covered (in magnitudes: smallest sky - V)
         self._min_contrast_mag = float(self.sky_sb[0] - self.vmag[-1])
         self._dv_max = np.float32(min(-self.dv_kms[0], self.dv_kms[-1]))
+        self._has_nan = any(np.isnan(a).any() for a in self.arrays.values())
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -202,7 +207,7 @@ class ErrorTable:
             f = self.fields[name]
             self._laws.append((k, name, np.float32(f["star_flux_power"]),
                                np.float32(f["sky_flux_power"]), float(f["exptime_power"]),
-                               f.get("interpolation", "linear") == "log"))
+                               f.get("interpolation", "linear") == "log_vmag_sky"))
 
     # -- lookup ---------------------------------------------------------------------------
     def lookup(self, vmag, sky_sb, dv_kms, exptime_s=None, *, nonsolar_sb=None) -> LookupResult:
@@ -258,26 +263,28 @@ class ErrorTable:
         base = (iv * n_s + is_) * n_d + id_
         corners = [base] + [base + off for off in self._offsets[1:]]
         vals = []
-        for pairs in self._pairs:
-            # trilinear: along dv (value + td * step), then sky, then V
+        for (k, name, p_star, p_sky, p_t, is_log), pairs in zip(self._laws, self._pairs):
+            # along dv: value + td * step (linear: variances may vanish like dv^2 at dv = 0)
             c = []
             for idx in corners:
                 p = np.take(pairs, idx).view(np.float32).reshape(-1, 2)
                 c.append(p[:, 0] + td * p[:, 1])
+            if is_log:  # then in log across V and sky: exact for any power of rho
+                c = [np.log2(ci) for ci in c]  # stored values are > 0 (builder floors them)
             c00, c01, c10, c11 = c
             c0 = c00 + ts * (c01 - c00)
             c1 = c10 + ts * (c11 - c10)
             vals.append(c0 + tv * (c1 - c0))
-        x = np.exp(_LN10_04 * V)  # 1 / F_star, for the floor
+        x = np.exp2(_LOG2_10_04 * V)  # 1 / F_star, for the floor
         rt = None if T is None else np.float32(self.exptime_s) / T   # t0 / t
         var_total = np.zeros(V.size, dtype=np.float32)
         for k, name, p_star, p_sky, p_t, is_log in self._laws:
             # physical = stored * F_star**p_star * F_sky**p_sky * (t/t0)**p_t, F = 10**(-0.4 m)
-            arg = (p_star * V + p_sky * S) * (-_LN10_04)
-            if is_log:  # stored as ln(value / law): one exp gives the physical value
-                val = np.exp(vals[k] + arg)
+            arg = (p_star * V + p_sky * S) * (-_LOG2_10_04)
+            if is_log:  # interpolated log2(value / law): one exp2 gives the physical value
+                val = np.exp2(vals[k] + arg)
             else:
-                val = vals[k] * np.exp(arg)
+                val = vals[k] * np.exp2(arg)
             if rt is not None and p_t != 0.0:
                 val *= rt if p_t == -1.0 else rt ** np.float32(-p_t)
             if name == "bias_norm":
@@ -285,7 +292,7 @@ class ErrorTable:
                 out["bias_ms"][np.abs(D) > self._dv_max] = 0.0
                 continue
             if NS is not None and name == "var_sky_photon_norm":
-                val *= 1.0 + np.exp(-_LN10_04 * (NS - S))
+                val *= 1.0 + np.exp2(-_LOG2_10_04 * (NS - S))
             var_out[name[:-5] + "_ms2"][...] = val
             var_total += val
         np.sqrt(var_total, out=out["sigma_ms"])
@@ -310,6 +317,10 @@ class ErrorTable:
         flags |= bright * np.uint8(LookupFlag.SKY_BRIGHT | LookupFlag.UNSAFE)
         flags |= ((S - V) < np.float32(self._min_contrast_mag)) * np.uint8(LookupFlag.UNSAFE)
         flags |= (np.abs(D) > self._dv_max) * np.uint8(LookupFlag.DV_FAR)
+        if self._has_nan:
+            nodata = np.isnan(out["total_ms"])
+            if nodata.any():
+                flags[nodata] |= np.uint8(LookupFlag.NO_DATA | LookupFlag.UNSAFE)
         finite = np.isfinite(V) & np.isfinite(S) & np.isfinite(D)
         if T is not None:
             finite &= np.isfinite(T)
@@ -338,16 +349,18 @@ class ErrorTable:
         ``sigma_ms`` there, and ``floor_ms`` (n_vmag,).
         """
         g = self.grid_values(exptime_s)
-        k = np.argmax(g["total_ms"], axis=2)
+        tot = g["total_ms"]
+        k = np.argmax(np.where(np.isnan(tot), -np.inf, tot), axis=2)  # NaN cells: NO_DATA
         take = lambda a: np.take_along_axis(a, k[..., None], axis=2)[..., 0]  # noqa: E731
-        return {"total_ms": take(g["total_ms"]), "bias_ms": take(g["bias_ms"]),
+        return {"total_ms": take(tot), "bias_ms": take(g["bias_ms"]),
                 "sigma_ms": take(g["sigma_ms"]), "dv_kms": self.dv_kms[k],
                 "floor_ms": g["floor_ms"]}
 
     def summary(self) -> dict:
         """A short description for ``skyaware-sched tables show``."""
         wc = self.worst_case()
-        i, j = np.unravel_index(np.argmax(wc["total_ms"]), wc["total_ms"].shape)
+        tot = wc["total_ms"]
+        i, j = np.unravel_index(np.argmax(np.where(np.isnan(tot), -np.inf, tot)), tot.shape)
         m = self.metadata
         return {
             "instrument": self.instrument, "method": self.method, "source": m["source"],
@@ -358,6 +371,7 @@ class ErrorTable:
                      "sky_sb": [self.sky_sb[0], self.sky_sb[-1], self.sky_sb.size],
                      "dv_kms": [self.dv_kms[0], self.dv_kms[-1], self.dv_kms.size]},
             "fields": list(self.fields),
+            "invalid_cells": int(m.get("invalid_cells", {}).get("count", 0)),
             "worst_total_ms": float(wc["total_ms"][i, j]),
             "worst_at": {"vmag": float(self.vmag[i]), "sky_sb": float(self.sky_sb[j]),
                          "dv_kms": float(wc["dv_kms"][i, j])},

@@ -1,0 +1,111 @@
+"""``skyaware-sched tables``: build, list and show the contamination-error tables."""
+from __future__ import annotations
+
+
+def register(sub):
+    p = sub.add_parser("tables", help="build, list and show the contamination-error tables")
+    tsub = p.add_subparsers(dest="tables_command", metavar="ACTION")
+    b = tsub.add_parser("build", help="regenerate tables with the simulator")
+    b.add_argument("--instrument", action="append", metavar="NAME",
+                   help="instrument id (repeatable; default: every packaged instrument)")
+    b.add_argument("--method", action="append", metavar="METHOD",
+                   help="correction method (repeatable; default: every supported one)")
+    b.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask distributed scheduler address (default: local processes)")
+    b.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    b.add_argument("--config", metavar="TOML", help="build config (default: the packaged "
+                   "error_tables/build_config.toml)")
+    b.add_argument("--out", metavar="DIR", help="output directory (default: the package's "
+                   "error_tables/ directory)")
+    b.set_defaults(func=run_build)
+    lst = tsub.add_parser("list", help="list the packaged tables")
+    lst.add_argument("--json", action="store_true")
+    lst.set_defaults(func=run_list)
+    s = tsub.add_parser("show", help="summary and worst-case grid of one table")
+    s.add_argument("--instrument", default="neid-hr", metavar="NAME")
+    s.add_argument("--method", default="none")
+    s.add_argument("--file", metavar="NPZ", help="a table file instead of the packaged one")
+    s.add_argument("--plot", metavar="DIR", help="write the worst-case heatmap PNG here")
+    s.add_argument("--json", action="store_true", help="print JSON")
+    s.set_defaults(func=run_show)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def run_build(args):
+    import sys
+    from pathlib import Path
+
+    from ..tables.build import BuildConfig, build_tables
+
+    config = BuildConfig.read(args.config)
+    if args.out:
+        out = Path(args.out)
+    else:
+        import skyaware_sched.error_tables as pkg
+        out = Path(pkg.__file__).parent
+    import time
+    t0 = time.perf_counter()
+    done = build_tables(config, out, instruments=args.instrument, methods=args.method,
+                        scheduler=args.scheduler, max_workers=args.workers,
+                        log=lambda msg: print(msg, file=sys.stderr, flush=True))
+    total = time.perf_counter() - t0
+    print(f"built {len(done)} table(s) in {total:.1f} s into {out}")
+    return 0
+
+
+def run_list(args):
+    from ..tables import available_tables
+    from ._common import dumps
+
+    pairs = available_tables()
+    if args.json:
+        print(dumps([{"instrument": i, "method": m} for i, m in pairs]))
+    else:
+        for i, m in pairs:
+            print(f"{i:<12} {m}")
+    return 0
+
+
+def run_show(args):
+    from pathlib import Path
+
+
+    from ..tables import load_table
+    from ._common import atomic_output_dir, dumps
+
+    table = load_table(args.instrument, args.method, path=args.file)
+    summary = table.summary()
+    wc = table.worst_case()
+    if args.plot:
+        from ..tables.plot import plot_instrument
+        with atomic_output_dir(args.plot) as tmp:
+            name = f"tables_{table.instrument}_{table.method}.png"
+            plot_instrument([table], Path(tmp) / name)
+        summary["plot"] = str(Path(args.plot) / name)
+    if args.json:
+        summary["worst_case_total_ms"] = wc["total_ms"]
+        summary["floor_ms"] = wc["floor_ms"]
+        print(dumps(summary))
+        return 0
+    g = summary["grid"]
+    print(f"{table.instrument} / {table.method}  ({summary['source']}, engine "
+          f"{summary['engine']}, seed {summary['seed']}, {summary['realizations']} "
+          f"realizations, package {summary['package_version']})")
+    print(f"file {summary['file']}  checksum {summary['checksum'][:16]}")
+    print(f"grid: V {g['vmag'][0]:g}-{g['vmag'][1]:g} ({g['vmag'][2]}), sky "
+          f"{g['sky_sb'][0]:g}-{g['sky_sb'][1]:g} mag/arcsec^2 ({g['sky_sb'][2]}), dv "
+          f"{g['dv_kms'][0]:g}..{g['dv_kms'][1]:g} km/s ({g['dv_kms'][2]}); exposure "
+          f"{table.exptime_s:g} s")
+    w = summary["worst_at"]
+    print(f"worst contamination error {summary['worst_total_ms']:.4g} m/s at V {w['vmag']:g}, "
+          f"sky {w['sky_sb']:g}, dv {w['dv_kms']:g} km/s")
+    print("max over dv of |bias| + sigma (m/s); rows V, columns sky (mag/arcsec^2); "
+          "last column: floor")
+    skies = table.sky_sb
+    print("    V " + "".join(f"{s:>9g}" for s in skies) + f"{'floor':>9}")
+    for i, v in enumerate(table.vmag):
+        cells = "".join(f"{x:9.3g}" for x in wc["total_ms"][i])
+        print(f"{v:5g} {cells}{wc['floor_ms'][i]:9.3g}")
+    if args.plot:
+        print(f"wrote {summary['plot']}")
+    return 0

@@ -1,0 +1,97 @@
+"""Building tables with the simulator: determinism, Dask, accuracy against direct calls.
+
+Science references: direct ``simulate_grid`` calls at off-grid points (the table must agree
+within the stated interpolation tolerance), the antisymmetry of peak pulling in dv when star
+and sky share one spectrum, and the monotonic growth of the uncorrected error with sky
+brightness (FACTS 2).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skyaware_sched.simulate import simulate_grid
+from skyaware_sched.tables import ErrorTable
+from skyaware_sched.tables.build import BuildConfig, build_table, build_tables, chunk_seed
+from skyaware_sched.tables.format import read_table_file
+
+INSTRUMENT = "neid-hr"
+
+# interpolation tolerance of the tables (docs/tables.md): |bias error| <= 1% of the worst
+# case over dv at that (V, sky), sigma within 1%
+TOL_BIAS_OF_WORST = 0.01
+TOL_SIGMA_REL = 0.01
+
+
+def small_config(vmag=(7.0, 8.0, 9.0), sky=(18.0, 19.0, 20.0), inner=8.0, step=0.25,
+                 outer=12.0, outer_step=1.0, engine="fast"):
+    cfg = BuildConfig({"grid": {"vmag": [vmag[0], vmag[-1], vmag[1] - vmag[0]],
+                                "sky_sb": [sky[0], sky[-1], sky[1] - sky[0]],
+                                "dv_kms": {"inner_halfwidth": inner, "inner_step": step,
+                                           "outer_max": outer, "outer_step": outer_step}},
+                       "simulation": {"engine": engine, "realizations": 50, "seed": 7,
+                                      "dv_chunk": 8}})
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def small_table():
+    arrays, meta = build_table(INSTRUMENT, "none", small_config(), max_workers=1)
+    return ErrorTable(arrays, meta)
+
+
+def test_chunk_seeds_come_from_indices():
+    assert chunk_seed(7, 3) == chunk_seed(7, 3)
+    assert chunk_seed(7, 3) == int(np.random.SeedSequence(7, spawn_key=(3,))
+                                   .generate_state(1, dtype=np.uint64)[0])
+    assert len({chunk_seed(7, i) for i in range(50)}) == 50
+    assert chunk_seed(8, 3) != chunk_seed(7, 3)
+
+
+def test_table_vs_direct_simulator_off_grid(small_table):
+    V, S = 8.4, 18.7
+    dv = np.array([-6.1, -3.9, -1.3, 0.4, 2.6, 4.1, 5.55, 7.3, 10.5])
+    direct = simulate_grid(INSTRUMENT, "none", np.array([V]), np.array([S]), dv, engine="fast")
+    res = small_table.lookup(V, S, dv)
+    dense = simulate_grid(INSTRUMENT, "none", np.array([V]), np.array([S]),
+                          np.linspace(-8, 8, 65), engine="fast")
+    worst = np.max(np.abs(dense.bias_ms))
+    assert np.max(np.abs(res.bias_ms - direct.bias_ms[0, 0])) <= TOL_BIAS_OF_WORST * worst
+    assert np.max(np.abs(res.sigma_ms / direct.sigma_ms[0, 0] - 1)) <= TOL_SIGMA_REL
+    assert np.max(np.abs(res.floor_ms / direct.floor_ms[0, 0] - 1)) <= 1e-3
+
+
+def test_bias_antisymmetric_in_dv(small_table):
+    dv = np.linspace(0.5, 8.0, 31)
+    plus = small_table.lookup(8.0, 19.0, dv).bias_ms
+    minus = small_table.lookup(8.0, 19.0, -dv).bias_ms
+    assert np.all(np.sign(plus) == 1)
+    assert np.max(np.abs(plus + minus)) <= 0.02 * np.max(np.abs(plus))
+
+
+def test_uncorrected_error_monotonic_in_sky(small_table):
+    sky = np.linspace(18.0, 20.0, 41)
+    worst = small_table.lookup(8.0, sky[:, None], small_table.dv_kms[None, :]).total_ms.max(1)
+    assert np.all(np.diff(worst) < 0)
+
+
+def test_rebuild_is_bit_identical_and_dask_equals_local(tmp_path):
+    from dask.distributed import Client, LocalCluster
+
+    cfg = small_config(vmag=(6.0, 8.0), sky=(18.0, 20.0), inner=4.0, step=0.5, outer=6.0,
+                       outer_step=1.0)
+    a = build_tables(cfg, tmp_path / "a", instruments=[INSTRUMENT], methods=["none"],
+                     max_workers=1, log=lambda m: None)
+    b = build_tables(cfg, tmp_path / "b", instruments=[INSTRUMENT], methods=["none"],
+                     max_workers=1, log=lambda m: None)
+    name = a[0]["file"]
+    assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert a[0]["checksum"] == b[0]["checksum"]
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                      dashboard_address=None) as cluster:
+        d = build_tables(cfg, tmp_path / "d", instruments=[INSTRUMENT], methods=["none"],
+                         scheduler=cluster.scheduler_address, log=lambda m: None)
+    assert (tmp_path / "d" / name).read_bytes() == (tmp_path / "a" / name).read_bytes()
+    arrays, meta = read_table_file(tmp_path / "d" / name)
+    assert meta["source"] == "simulate_grid" and meta["seed"] == 7
+    assert meta["engine"] == "fast"

@@ -1,0 +1,50 @@
+"""``skyaware-sched tables`` on an analytic test table (format and CLI plumbing only)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from skyaware_sched.cli import main
+from skyaware_sched.tables.format import write_table_file
+from test_tables import make_analytic
+
+
+def _table(tmp_path):
+    arrays, meta = make_analytic(vmag=np.arange(4, 12.01, 2.0), sky=np.arange(16, 22.01, 2.0))
+    path = tmp_path / "t.npz"
+    write_table_file(path, arrays, meta)
+    return path
+
+
+def test_show_prints_grid_and_writes_plot(tmp_path, capsys):
+    path = _table(tmp_path)
+    rc = main(["tables", "show", "--instrument", "test-inst", "--method", "none",
+               "--file", str(path), "--plot", str(tmp_path / "plots")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "worst contamination error" in out and "floor" in out
+    png = tmp_path / "plots" / "tables_test-inst_none.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_show_json(tmp_path, capsys):
+    path = _table(tmp_path)
+    assert main(["tables", "show", "--instrument", "test-inst", "--file", str(path),
+                 "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["source"] == "analytic-test"
+    assert len(data["worst_case_total_ms"]) == 5
+
+
+def test_corrupt_file_exit_2(tmp_path, capsys):
+    path = _table(tmp_path)
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 1
+    path.write_bytes(bytes(data))
+    assert main(["tables", "show", "--instrument", "test-inst", "--file", str(path)]) == 2
+    assert "corrupt" in capsys.readouterr().err
+
+
+def test_list_runs(capsys):
+    assert main(["tables", "list"]) == 0
