@@ -3,8 +3,9 @@
 A V = 7 G dwarf ("SYN-1", RA 3h, Dec +30, systemic RV +21 km/s, so that its dv to the Moon crosses the danger band in the autumn) is observed with NEID
 (neid-hr, no sky correction) from Kitt Peak on 60 random nights between 2027-07-01 and
 2028-06-30, at a random time when it is above 40 deg during nautical night (so the Moon
-has random phases and positions). The noise, 10 cm/s, is that of a future EPRV
-instrument, small enough for the contamination to show. Its RVs are
+has random phases and positions). The noise, 2 cm/s, is idealised (real EPRV noise
+is 10-50 cm/s, which hides a few-cm/s bias epoch by epoch: the reason it must be
+predicted), so that the figures show the injected bias and its removal. Its RVs are
 
     rv_ms = planet (K = 1 m/s, P = 37.3 d, circular) + N(0, rv_err_ms) + PREDICTED bias,
 
@@ -36,7 +37,7 @@ from astropy.time import Time
 REPO = Path(__file__).resolve().parents[1]
 STAR = {"target": "SYN-1", "ra": 45.0, "dec": 30.0, "vmag": 7.0, "rv_kms": 21.0}
 PLANET = {"K_ms": 1.0, "P_d": 37.3, "T0_rjd": 61600.0}
-N_EPOCHS, EXPTIME_S, RV_ERR_MS = 60, 900.0, 0.1
+N_EPOCHS, EXPTIME_S, RV_ERR_MS = 60, 900.0, 0.02
 SITE, INSTRUMENT = "kpno", "neid-hr"
 
 
