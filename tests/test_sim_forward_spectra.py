@@ -159,3 +159,33 @@ def test_short_coverage_refused(tmp_path):
         ForwardModel("neid-hr", spectrum=str(path)).star_template()
     assert err.value.field == "wavelength"
     assert "covers" in str(err.value)
+
+
+def test_csv_line_list_with_species(tmp_path):
+    """arve-style CSV (vacuum wavelengths, depths, species): air positions, per-species
+    thermal widths (Na I, 23 u, is broader than Fe I, 56 u: b^2 = 2kT/m + xi^2)."""
+    path = tmp_path / "lines.csv"
+    path.write_text("species,wave,wave_vald,depth\n"
+                    f"Fe 1,{air_to_vacuum(5000.0):.6f},0,0.3\n"
+                    f"Na 1,{air_to_vacuum(5010.0):.6f},0,0.3\n"
+                    f"CH 1,{air_to_vacuum(5020.0):.6f},0,0.3\n")
+    spec = G2LineForest(line_list=path, macroturbulence_kms=0.0, vsini_kms=0.0,
+                        strong_lines=False, damping=0.0)
+    assert np.allclose(spec.line_wave, [5000.0, 5010.0, 5020.0], atol=1e-6)
+    assert np.allclose(spec.line_mass, [55.845, 22.990, 13.019])
+    grid = log_wave_grid(4990.0, 5030.0, 0.05)
+    flux = spec.normalised(grid)
+
+    def width(centre):
+        sel = np.abs(grid - centre) < 0.5
+        depth = 1 - flux[sel]
+        return np.sum(depth) / depth.max()  # equivalent width / depth, A
+
+    assert width(5000.0) < width(5010.0) < width(5020.0)
+    # Doppler widths scale as b: check the Na/Fe ratio for these weak-ish lines within 10%
+    b = spec._doppler_b(np.array([55.845, 22.990]))
+    assert width(5010.0) / width(5000.0) == pytest.approx(b[1] / b[0] * 5010 / 5000, rel=0.1)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b\n1,2\n")
+    with pytest.raises(InputError):
+        G2LineForest(line_list=bad)

@@ -192,6 +192,10 @@ def iccf_mask_path(name: str = "ESPRESSO_old_G2.fits") -> Path:
 def read_line_list(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a line list / CCF mask FITS table with columns ``lambda`` (air A) and
     ``contrast`` (or ``depth``); return (wavelength, depth) sorted by wavelength."""
+    return _read_fits_line_list(path)
+
+
+def _read_fits_line_list(path):
     from astropy.io import fits
 
     try:
@@ -205,6 +209,84 @@ def read_line_list(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"cannot read line list ({exc})", file=path) from None
     order = np.argsort(wave)
     return wave[order], depth[order]
+
+
+# Standard atomic weights (u) of the elements common in solar line lists (IUPAC, rounded).
+ATOMIC_MASS = {
+    "H": 1.008, "He": 4.003, "Li": 6.94, "C": 12.011, "N": 14.007, "O": 15.999, "Na": 22.990,
+    "Mg": 24.305, "Al": 26.982, "Si": 28.085, "P": 30.974, "S": 32.06, "K": 39.098,
+    "Ca": 40.078, "Sc": 44.956, "Ti": 47.867, "V": 50.942, "Cr": 51.996, "Mn": 54.938,
+    "Fe": 55.845, "Co": 58.933, "Ni": 58.693, "Cu": 63.546, "Zn": 65.38, "Ga": 69.723,
+    "Ge": 72.630, "Rb": 85.468, "Sr": 87.62, "Y": 88.906, "Zr": 91.224, "Nb": 92.906,
+    "Mo": 95.95, "Ru": 101.07, "Rh": 102.91, "Pd": 106.42, "Ag": 107.87, "Ba": 137.33,
+    "La": 138.91, "Ce": 140.12, "Pr": 140.91, "Nd": 144.24, "Sm": 150.36, "Eu": 151.96,
+    "Gd": 157.25, "Dy": 162.50, "Er": 167.26, "Hf": 178.49, "W": 183.84, "Pb": 207.2,
+    "Be": 9.012, "In": 114.82, "Sn": 118.71, "Sb": 121.76, "Tb": 158.93, "Ho": 164.93,
+    "Tm": 168.93, "Yb": 173.05, "Lu": 174.97, "Os": 190.23, "Ir": 192.22, "Pt": 195.08,
+}
+
+
+def species_mass(species: str, default: float = 55.85) -> float:
+    """Mass (u) of an atomic or molecular species written like "Fe 1", "CH 1", "C2", "TiO"."""
+    import re
+
+    token = str(species).split()[0] if str(species).split() else ""
+    parts = re.findall(r"([A-Z][a-z]?)(\d*)", token)
+    if not parts or "".join(a + b for a, b in parts) != token:
+        return float(default)
+    total = 0.0
+    for sym, count in parts:
+        if sym not in ATOMIC_MASS:
+            return float(default)
+        total += ATOMIC_MASS[sym] * (int(count) if count else 1)
+    return total
+
+
+def read_line_table(path: str | Path, *, vacuum: bool | None = None,
+                    default_mass: float = 55.85):
+    """Read a line list: (air wavelength A, depth, absorber mass u), sorted by wavelength.
+
+    * FITS table (iCCF masks): columns ``lambda`` (air) and ``depth`` or ``contrast``;
+    * CSV, optionally zipped (e.g. arve's ``aux_data/masks/G2.csv.zip``): a wavelength column
+      (``wave_air``, ``lambda``, ``wave`` or ``wavelength``), ``depth``, optionally
+      ``species`` ("Fe 1") giving each line's atomic mass. ``vacuum``: whether the
+      wavelengths are in vacuum; None guesses (arve's lists, recognised by their
+      ``wave_vald`` column, are vacuum; anything else air)."""
+    path = Path(path)
+    name = path.name.lower()
+    if name.endswith((".csv", ".csv.zip", ".csv.gz")):
+        import pandas as pd
+
+        try:
+            table = pd.read_csv(path)
+        except (OSError, ValueError, UnicodeDecodeError) as exc:
+            raise InputError(f"cannot read line list ({exc})", file=path) from None
+        cols = {c.lower(): c for c in table.columns}
+        wcol = next((cols[c] for c in ("wave_air", "lambda", "wave", "wavelength") if c in cols), None)
+        if wcol is None or "depth" not in cols:
+            raise InputError("a CSV line list needs a wavelength column (wave_air, lambda, wave "
+                             "or wavelength) and a depth column", file=path, field="depth")
+        wave = np.asarray(table[wcol], dtype=float)
+        depth = np.asarray(table[cols["depth"]], dtype=float)
+        if vacuum is None:
+            vacuum = "wave_vald" in cols and wcol.lower() == "wave"
+        if vacuum:
+            wave = vacuum_to_air(wave)
+        mass = np.full(wave.size, float(default_mass))
+        if "species" in cols:
+            mass = np.array([species_mass(sp, default_mass) for sp in table[cols["species"]]],
+                            dtype=float)
+    else:
+        wave, depth = _read_fits_line_list(path)
+        if vacuum:
+            wave = vacuum_to_air(wave)
+        mass = np.full(wave.size, float(default_mass))
+    good = np.isfinite(wave) & np.isfinite(depth) & (depth > 0) & (depth < 1)
+    if not np.any(good):
+        raise InputError("no usable lines (finite wavelength, 0 < depth < 1)", file=path)
+    wave, depth, mass = wave[good], depth[good], mass[good]
+    order = np.argsort(wave)
+    return wave[order], depth[order], mass[order]
 
 
 @dataclass
@@ -247,12 +329,14 @@ class G2LineForest(Spectrum):
     depth_reference_resolution: float = 50000.0
     strong_lines: bool = True
     depth_scale: float = 1.0
+    line_list_vacuum: bool | None = None
     source: str = field(default="", init=False)
 
     def __post_init__(self):
         path = Path(self.line_list) if self.line_list is not None else iccf_mask_path()
         self.path = path
-        self.line_wave, self.line_depth = read_line_list(path)
+        self.line_wave, self.line_depth, self.line_mass = read_line_table(
+            path, vacuum=self.line_list_vacuum, default_mass=self.atomic_mass)
         self.wave_min = 3000.0  # the continuum is defined everywhere; lines exist 3800-7855 A
         self.wave_max = 11000.0
         self.source = (f"synthetic G2 line forest from {path.name} ({self.line_wave.size} lines "
@@ -263,8 +347,12 @@ class G2LineForest(Spectrum):
     # Doppler parameter b (km/s) of the optical-depth profile exp(-(v/b)^2)
     @property
     def doppler_b_kms(self) -> float:
-        v_th2 = 2.0 * K_B * self.teff_k / (self.atomic_mass * AMU) / 1e6
-        return float(np.sqrt(v_th2 + self.microturbulence_kms ** 2))
+        """b for ``atomic_mass`` (the default absorber)."""
+        return self._doppler_b(self.atomic_mass)
+
+    def _doppler_b(self, mass):
+        v_th2 = 2.0 * K_B * self.teff_k / (np.asarray(mass, float) * AMU) / 1e6
+        return np.sqrt(v_th2 + self.microturbulence_kms ** 2)
 
     def broadening_kernel(self, step_kms: float) -> np.ndarray:
         """Macroturbulence (x) rotation kernel sampled at ``step_kms``, unit sum."""
@@ -275,23 +363,27 @@ class G2LineForest(Spectrum):
                         rotation_kernel(v, self.vsini_kms, self.limb_darkening), mode="same")
         return k / k.sum()
 
-    def _tau0(self, depth: np.ndarray) -> np.ndarray:
+    def _tau0(self, depth: np.ndarray, mass=None) -> np.ndarray:
         """Central optical depth giving, for an isolated line, the central depth ``depth``
         after stellar broadening and a Gaussian LSF at ``depth_reference_resolution``.
 
-        Computed from a lookup table of isolated-line depths against tau0 (monotonic)."""
-        table_tau, table_depth = _depth_table(self.doppler_b_kms, self.damping, self.max_depth,
-                                              self.macroturbulence_kms, self.vsini_kms,
-                                              self.limb_darkening, self.depth_reference_resolution)
-        d = np.clip(np.asarray(depth, float) * self.depth_scale, 0.0, table_depth[-1])
-        return np.interp(d, table_depth, table_tau)
+        Computed from a lookup table of isolated-line depths against tau0 (monotonic), one
+        table per absorber mass."""
+        depth = np.asarray(depth, float) * self.depth_scale
+        mass = np.full(depth.shape, self.atomic_mass) if mass is None else np.asarray(mass, float)
+        out = np.empty(depth.shape)
+        for m in np.unique(mass):
+            sel = mass == m
+            table_tau, table_depth = _depth_table(round(float(self._doppler_b(m)), 6), self.damping,
+                                                  self.max_depth, self.macroturbulence_kms,
+                                                  self.vsini_kms, self.limb_darkening,
+                                                  self.depth_reference_resolution)
+            out[sel] = np.interp(np.clip(depth[sel], 0.0, table_depth[-1]), table_depth, table_tau)
+        return out
 
     def optical_depth(self, wave: np.ndarray) -> np.ndarray:
         """Summed line optical depth on the ln-uniform grid ``wave`` (air A)."""
         step = _check_log_grid(wave)
-        b = self.doppler_b_kms
-        sigma = b / np.sqrt(2.0)
-        gamma = self.damping * b
         tau = np.zeros(wave.size)
         u = np.log(wave / wave[0]) * C_KMS  # velocity coordinate of the grid, km/s
         from scipy.special import voigt_profile
@@ -299,10 +391,13 @@ class G2LineForest(Spectrum):
         # lines whose (widest possible) window reaches the grid: +/- 1000 km/s
         pad = np.exp(1000.0 / C_KMS)
         sel = (self.line_wave > wave[0] / pad) & (self.line_wave < wave[-1] * pad)
-        lw, ld = self.line_wave[sel], self.line_depth[sel]
+        lw, ld, lm = self.line_wave[sel], self.line_depth[sel], self.line_mass[sel]
         if lw.size == 0:
             return tau
-        tau0 = self._tau0(ld)
+        tau0 = self._tau0(ld, lm)
+        b = self._doppler_b(lm)  # per line
+        sigma = b / np.sqrt(2.0)
+        gamma = self.damping * b
         u_line = np.log(lw / wave[0]) * C_KMS
         centre = np.rint(u_line / step).astype(int)
         # per-line window: out to where the Lorentzian wing has fallen to 1e-3 in optical
@@ -324,7 +419,8 @@ class G2LineForest(Spectrum):
             idx_c = np.clip(idx, 0, wave.size - 1)
             dv = u[idx_c] - u_line[k, None]
             half_kms = (half - 1) * step
-            prof = (tau0[k, None] / v0) * voigt_profile(dv, sigma, gamma) * _roll_off(dv, half_kms)
+            prof = ((tau0[k] / v0[k])[:, None] * voigt_profile(dv, sigma[k, None], gamma[k, None])
+                    * _roll_off(dv, half_kms))
             tau += np.bincount(idx_c[ok], weights=prof[ok], minlength=wave.size)
         return tau
 
