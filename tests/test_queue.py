@@ -174,6 +174,14 @@ def test_small_instance_matches_brute_force():
     assert result.solver.science == pytest.approx(optimum)
     assert check_result(result) == []
     assert optimum > solve_greedy(problem).solver.science - 1e-9
+    # the alternative time-indexed formulation reaches the same optimum
+    indexed = solve_cpsat(problem, time_limit_s=20.0, formulation="time-indexed")
+    assert indexed.solver.status == "OPTIMAL"
+    assert indexed.solver.science == pytest.approx(optimum)
+    assert check_result(indexed) == []
+    # thinned candidate starts: still valid, never above the true optimum
+    thinned = solve_cpsat(problem, time_limit_s=20.0, stride=3)
+    assert check_result(thinned) == [] and thinned.solver.science <= optimum + 1e-9
 
 
 def test_determinism_fixed_seed_workers_deterministic_time():

@@ -1,24 +1,31 @@
-"""The CP-SAT queue optimiser (OR-Tools).
+"""The CP-SAT queue optimiser (OR-Tools). The model is written out in docs/queue.md.
 
-Model (written out in docs/queue.md):
+Default ``formulation="compact"``, one visit = one optional interval:
 
-* a Boolean ``x[t, v, s]`` per target t, visit v < visits[t] and candidate start slot s (the
-  slots where a whole visit is observable and, with a hard budget, every exposure is under
-  budget; optionally thinned to every ``stride``-th slot, window edges kept); each ``x`` is the
-  presence literal of a fixed optional interval [s - lead, s + visit length) (lead = the
-  overhead every visit needs at least);
-* ``sum_s x[t, v, s] = p[t, v] <= 1`` (visit v scheduled at most once), ``p[t, v+1] <= p[t, v]``
-  and ``start[t, v+1] >= start[t, v] + spacing`` when ``p[t, v+1]`` (visits in order, spaced);
-* NoOverlap over all intervals, plus (``cliques=True``) the redundant time-indexed cuts "at
-  most one interval covers slot q" for every interval start q, which give the LP relaxation
-  its strength;
-* sequence-dependent slews (``overheads.sequence_dependent``): AddCircuit over the visits (a
-  depot node closes the tour; skipped visits take self-loops), an arc i -> j forcing
-  ``start_j >= start_i + length_i + transition[t_i, t_j]``;
-* optional per-target accumulated budget: ``sum contamination x <= per_target_total_ms``;
-* objective, maximised: ``sum (M * round(100 priority) - round(100 tie) - soft penalty) x``
-  with M larger than any total tie-break, so the priority sum is optimised first and the
-  tie-break (lower contamination, lower airmass) only separates equal-priority schedules.
+* per target t and visit v < visits[t]: a presence literal ``p[t, v]`` and a start variable
+  ``s[t, v]`` whose domain is the list of allowed starts (every exposure of the visit
+  observable and, with a hard budget, under budget; the visit and its preceding overhead inside
+  the grid; optionally thinned to every ``stride``-th slot with window edges kept);
+* an optional interval ``[s - lead, s + length)`` per visit (lead = the overhead every visit
+  needs at least: the acquisition, or the settle time with slews), all in one NoOverlap;
+* ``p[t, v+1] => p[t, v]`` and ``s[t, v+1] >= s[t, v] + max(spacing, length + overhead)``
+  (visits in order, spaced);
+* sequence-dependent slews: AddCircuit over the visits (node 0 is the depot; a skipped visit
+  takes its self-loop); arc i -> j forces ``s_j >= s_i + length_i + transition[t_i, t_j]``
+  with ``transition`` = settle + the worst slew between the two targets over the times either
+  can be observed (conservative, so every schedule is valid at the real slew times); warm
+  start from the fixed-overhead model with acquisition = the largest transition;
+* optional per-target accumulated budget ``sum contamination(s) <= per_target_total_ms``
+  (AddElement on the start);
+* two phases (lexicographic objective): phase 1 maximises ``sum round(100 priority) p`` (minus
+  the soft-budget penalties, AddElement); phase 2 keeps that priority sum as a constraint and
+  minimises the tie-break cost (lower contamination, lower airmass; AddElement), after a
+  greedy slide of each visit to its cheapest start between its neighbours. The reported bound
+  and gap are phase 1's, i.e. on the priority sum.
+
+``formulation="time-indexed"`` (kept for comparison, see docs/queue.md for the measurement):
+a Boolean per (visit, candidate start), each the presence literal of a fixed optional
+interval, NoOverlap, redundant interval-clique cuts, one weighted objective.
 """
 from __future__ import annotations
 
@@ -26,9 +33,9 @@ import time
 
 import numpy as np
 
-from .greedy import greedy_visits
+from .greedy import greedy_visits, shift_to_cheapest
 from .model import candidate_starts, prepare
-from .problem import QueueProblem
+from .problem import Overheads, QueueProblem
 from .result import QueueResult, SolverReport, build_result
 
 PRIORITY_SCALE = 100
@@ -40,7 +47,8 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                 num_workers: int = 2, seed: int = 0,
                 deterministic_time: float | None = None, stride: int = 1,
                 cliques: bool = True, hint: bool = True, log: bool = False,
-                formulation: str = "compact", tie_break_share: float = 0.2) -> QueueResult:
+                formulation: str = "compact", tie_break_share: float = 0.2,
+                conservative_share: float = 0.25) -> QueueResult:
     """Optimise the night with CP-SAT.
 
     time_limit_s : wall-clock limit (s), ``None`` for none.
@@ -49,10 +57,15 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         independent of machine load) and, with more than one worker, ``interleave_search``:
         the same problem, seed, worker count and deterministic limit then give the same result.
         Leave ``time_limit_s`` large (or ``None``) so the wall clock never cuts in.
-    stride : keep every stride-th candidate start (window edges kept). The gap reported is
-        against the bound of the thinned model; ``stride=1`` is the full 1-slot problem.
-    cliques : add the redundant time-indexed cuts (see module docstring).
-    hint : warm start from the greedy schedule (AddHint on every variable).
+    stride : keep every stride-th candidate start (window edges kept). The bound reported is
+        then the thinned model's; :func:`skyaware_sched.queue.lp_bound` bounds the full one.
+    hint : warm start (AddHint on every variable) from the greedy schedule, or with slews from
+        the conservative fixed-overhead solution when that is better.
+    formulation : "compact" (default) or "time-indexed" (see the module docstring).
+    cliques : time-indexed only: add the redundant interval-clique cuts.
+    tie_break_share : fraction of the time limit kept for phase 2 (the tie-break).
+    conservative_share : slews only: fraction of the time limit for the warm-start model.
+    log : print CP-SAT's search log.
     """
     from ortools.sat.python import cp_model
 
@@ -68,10 +81,19 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     prio_int = np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1).astype(np.int64)
 
     if formulation == "compact":
-        return _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model,
-                              time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
-                              deterministic_time=deterministic_time, stride=stride, hint=hint,
-                              log=log, tie_break_share=tie_break_share)
+        warm = None
+        warm_details = {}
+        if hint and problem.overheads.sequence_dependent and n and conservative_share > 0:
+            warm, warm_details = _conservative_warm_start(
+                problem, prep, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
+                deterministic_time=deterministic_time, stride=stride, share=conservative_share)
+        result = _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model,
+                                time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
+                                deterministic_time=deterministic_time, stride=stride, hint=hint,
+                                log=log, tie_break_share=tie_break_share, warm=warm,
+                                det_used=warm_details.get("deterministic_work", 0.0))
+        result.solver.details.update(warm_details)
+        return result
     if formulation != "time-indexed":
         raise ValueError(f"unknown formulation {formulation!r}")
     x: dict[tuple[int, int], tuple[np.ndarray, list]] = {}  # (t, v) -> (starts, literals)
@@ -276,8 +298,13 @@ def _add_hints(model, x, presence, visits):
     del present_nodes
 
 
-def _set_params(solver, *, time_limit_s, num_workers, seed, deterministic_time, log):
+def _set_params(solver, *, time_limit_s, num_workers, seed, deterministic_time, log,
+                light_presolve=False):
     params = solver.parameters
+    if light_presolve:
+        # measured: on the 200-target AddCircuit model, presolve probing alone took 10-13 s of
+        # a 30 s budget; without it presolve takes < 1 s and the LP bound appears at once
+        params.cp_model_probing_level = 0
     params.num_workers = int(num_workers)
     params.random_seed = int(seed)
     params.log_search_progress = bool(log)
@@ -289,8 +316,30 @@ def _set_params(solver, *, time_limit_s, num_workers, seed, deterministic_time, 
             params.interleave_search = True
 
 
+def _conservative_warm_start(problem, prep, *, time_limit_s, num_workers, seed,
+                            deterministic_time, stride, share):
+    """Sequence-dependent slews: first solve the FIXED-overhead model whose acquisition is the
+    largest transition of the matrix (settle + worst slew). Its schedules are valid under the
+    real slews, so the best one found is a warm start (hint) for the AddCircuit model."""
+    import dataclasses
+
+    worst_s = float(prep.transition.max()) * problem.slot_s
+    conservative = dataclasses.replace(
+        problem, overheads=Overheads.fixed(acquisition_s=worst_s,
+                                           readout_s=problem.overheads.readout_s))
+    sub = solve_cpsat(conservative, time_limit_s=None if time_limit_s is None
+                      else share * time_limit_s, num_workers=num_workers, seed=seed,
+                      deterministic_time=None if deterministic_time is None
+                      else share * deterministic_time, stride=stride, tie_break_share=0.0)
+    return sub.visits, {"warm_start_acquisition_s": worst_s,
+                        "warm_start_priority_sum": sub.solver.science,
+                        "warm_start_wall_s": sub.solver.wall_s,
+                        "deterministic_work": sub.solver.details.get("deterministic_work", 0.0)}
+
+
 def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time_limit_s,
-                   num_workers, seed, deterministic_time, stride, hint, log, tie_break_share):
+                   num_workers, seed, deterministic_time, stride, hint, log, tie_break_share,
+                   warm=None, det_used=0.0):
     """Compact model: one optional interval per visit with a variable start whose domain is the
     visit's allowed starts; costs through AddElement; NoOverlap; AddCircuit for slews."""
     from ortools.sat.python import cp_model
@@ -299,6 +348,7 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
     lead = prep.lead
     cap = problem.budget.per_target_total_ms
     keys, start, pres, cost_eff, pen_eff, tie_tables = [], {}, {}, {}, {}, {}
+    useful_of = {}
     intervals = []
     soft = bool(problem.budget.soft_weight)
     for t in range(problem.n_targets):
@@ -311,6 +361,7 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
         if useful.size == 0:
             continue
         domain = cp_model.Domain.from_values([int(v) for v in useful])
+        useful_of[t] = useful
         tie_table = np.zeros(n_slots + 1, dtype=np.int64)
         tie_table[useful] = np.rint(prep.tie[t, useful] * TIE_SCALE)
         acc_exprs = []
@@ -352,8 +403,8 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
             arcs.append((i, i, ~pres[key]))
             arcs.append((0, i, model.new_bool_var(f"first_{i}")))
             arcs.append((i, 0, model.new_bool_var(f"last_{i}")))
-        dom_lo = {k: int(cands[k[0]].min()) for k in keys}
-        dom_hi = {k: int(cands[k[0]].max()) for k in keys}
+        dom_lo = {k: int(useful_of[k[0]].min()) for k in keys}
+        dom_hi = {k: int(useful_of[k[0]].max()) for k in keys}
         for ki in keys:
             ti, vi = ki
             end_lo = dom_lo[ki] + int(prep.visit_slots[ti])
@@ -384,8 +435,9 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
         for key in keys:
             s_hint = chosen.get(key)
             model.add_hint(pres[key], int(s_hint is not None))
-            if s_hint is not None:
-                model.add_hint(start[key], int(s_hint))
+            # absent visits get their first candidate so that the hint is complete
+            model.add_hint(start[key], int(s_hint if s_hint is not None
+                                           else useful_of[key[0]].min()))
         if arcs:
             order = [node[k] for k in sorted(chosen, key=lambda k: chosen[k]) if k in node]
             used = set(zip([0] + order, order + [0])) if order else {(0, 0)}
@@ -394,10 +446,10 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
                     continue
                 model.add_hint(lit, int((tail, head) in used))
 
-    def run(limit_s, det_s):
+    def run(limit_s, det_s, light):
         solver = cp_model.CpSolver()
         _set_params(solver, time_limit_s=limit_s, num_workers=num_workers, seed=seed,
-                    deterministic_time=det_s, log=log)
+                    deterministic_time=det_s, log=log, light_presolve=light)
         status = solver.solve(model)
         found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
         visits = ([(k[0], int(solver.value(start[k]))) for k in keys
@@ -405,15 +457,20 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
         return solver, status, visits
 
     greedy = greedy_visits(problem, prep, stride=stride) if hint else []
+    if warm is not None and (sum(problem.priority[t] for t, _ in warm)
+                             > sum(problem.priority[t] for t, _ in greedy)):
+        greedy = list(warm)
     if hint:
         add_hints(greedy)
     build_s = time.perf_counter() - t_wall
+    if deterministic_time is not None:
+        deterministic_time = max(deterministic_time - det_used, 0.1)
     # phase 1: the priority sum alone
     share = 1.0 - tie_break_share
     limit1 = None if time_limit_s is None else max(time_limit_s - build_s, 0.1) * share
     det1 = None if deterministic_time is None else deterministic_time * share
     model.maximize(science_expr)
-    solver, status, visits = run(limit1, det1)
+    solver, status, visits = run(limit1, det1, bool(arcs))
     status_name = solver.status_name(status)
     solve_s = float(solver.wall_time)
     work = float(solver.deterministic_time)
@@ -422,6 +479,11 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
         objective = float(solver.objective_value)
         bound = float(solver.best_objective_bound)
         # phase 2: keep that priority sum, minimise the tie-break cost
+        # phase 2: keep that priority sum, minimise the tie-break cost. First slide every
+        # visit, in time order, to its cheapest start between its neighbours (never invalid),
+        # then let CP-SAT improve that with the time left.
+        visits = shift_to_cheapest(problem, prep, visits, stride=stride)
+        tie_cost_value = _tie_total(prep, visits)
         if keys and tie_break_share > 0:
             model.add(science_expr >= int(round(objective)))
             for key in keys:
@@ -432,12 +494,13 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
             elapsed = time.perf_counter() - t_wall
             limit2 = None if time_limit_s is None else max(time_limit_s - elapsed, 0.1)
             det2 = None if deterministic_time is None else deterministic_time - work
-            solver2, status2, visits2 = run(limit2, max(det2, 0.1) if det2 is not None else None)
+            solver2, status2, visits2 = run(limit2, max(det2, 0.1) if det2 is not None else None,
+                                            True)
             solve_s += float(solver2.wall_time)
             work += float(solver2.deterministic_time)
-            if visits2 is not None:
+            if visits2 is not None and _tie_total(prep, visits2) <= tie_cost_value:
                 visits = visits2
-                tie_cost_value = float(solver2.objective_value) / TIE_SCALE
+                tie_cost_value = _tie_total(prep, visits2)
     else:
         visits = list(greedy)
         objective, bound = float("nan"), float("nan")
@@ -446,7 +509,7 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
     details = {"formulation": "compact", "num_workers": int(num_workers), "seed": int(seed),
                "time_limit_s": time_limit_s, "deterministic_time": deterministic_time,
                "stride": int(stride), "build_s": build_s, "visit_nodes": len(keys),
-               "candidates": int(sum(len(cands[k[0]]) for k in keys)), "arcs": n_arcs,
+               "candidates": int(sum(len(useful_of[k[0]]) for k in keys)), "arcs": n_arcs,
                "big_m": int(big_m), "priority_scale": PRIORITY_SCALE,
                "greedy_hint_priority_sum": float(sum(problem.priority[t] for t, _ in greedy)),
                "deterministic_work": work, "tie_break_share": tie_break_share,
@@ -454,6 +517,11 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
     science_bound = bound / PRIORITY_SCALE if np.isfinite(bound) and not soft else float("nan")
     return _finish(problem, visits, status_name, objective, bound, science_bound, t_wall,
                    solve_s, details)
+
+
+def _tie_total(prep, visits) -> float:
+    """Sum of the (rounded) tie-break costs of the visits, in tie units (0..1 per visit)."""
+    return float(sum(np.rint(prep.tie[t, s] * TIE_SCALE) for t, s in visits)) / TIE_SCALE
 
 
 def _element_if_present(model, index, present, table, name):

@@ -138,3 +138,39 @@ def solve_greedy(problem: QueueProblem, *, rule: str = "priority",
     report = SolverReport(method=f"greedy-{rule}", status="HEURISTIC", wall_s=wall,
                           solve_s=wall)
     return build_result(problem, visits, report)
+
+
+def shift_to_cheapest(problem: QueueProblem, prep: Prepared, visits, *, stride: int = 1):
+    """Tie-break improvement that never changes which visits are scheduled nor their order:
+    in time order, move each visit to the allowed start between its neighbours (overheads,
+    spacing to the target's other visits, accumulated budget kept) with the lowest tie-break
+    cost (soft-budget penalty first). Returns new visits [(target, start)] in time order."""
+    visits = sorted(((int(t), int(s)) for t, s in visits), key=lambda v: v[1])
+    cap = problem.budget.per_target_total_ms
+    cands = {t: candidate_starts(prep.allowed[t], stride) for t, _ in visits}
+    for k, (t, s) in enumerate(visits):
+        lo = prep.lead
+        if k > 0:
+            pt, ps = visits[k - 1]
+            lo = ps + int(prep.visit_slots[pt]) + int(prep.transition[pt, t])
+        hi = problem.n_slots
+        if k + 1 < len(visits):
+            nt, ns = visits[k + 1]
+            hi = ns - int(prep.visit_slots[t]) - int(prep.transition[t, nt])
+        c = cands[t]
+        c = c[(c >= lo) & (c <= hi)]
+        others = [o for j, (ot, o) in enumerate(visits) if ot == t and j != k]
+        spacing = max(int(prep.spacing_slots[t]), 1)
+        c = np.array([x for x in c if all(abs(int(x) - o) >= spacing for o in others)],
+                     dtype=int)
+        if cap is not None and c.size:
+            rest = sum(prep.accumulated[t, o] for o in others)
+            c = c[rest + prep.accumulated[t, c] <= cap + 1e-12]
+        if c.size == 0:
+            continue
+        key = np.rint(prep.penalty[t, c] * 1e6) * 1e3 + prep.tie[t, c]
+        best = int(c[np.argmin(key)])
+        current = np.rint(prep.penalty[t, s] * 1e6) * 1e3 + prep.tie[t, s]
+        if key.min() < current - 1e-12:
+            visits[k] = (t, best)
+    return visits
