@@ -459,8 +459,8 @@ def read_epochs(epochs, targets=None, *, instrument=None, method=None, site=None
             own_targets = _build(own_df, {}, file)
         except InputError as exc:
             nm = list(own_rows)[exc.row - 1] if exc.row else None
-            raise InputError(exc.reason, file=file,
-                             row=own_rows[nm][0] if nm else None, field=exc.field) from None
+            raise InputError(exc.reason, file=file, row=own_rows[nm][0] if nm else None,
+                             field=label(exc.field) if exc.field else None) from None
         for j, nm in enumerate(own_targets.names):
             index_of[("own", nm)] = len(used) + j
         parts.append(own_targets.table[["name", "ra", "dec", "vmag", "pmra", "pmdec",

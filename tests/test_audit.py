@@ -283,3 +283,28 @@ def test_report_written_atomically(table, tmp_path):
     assert back["flag"].iloc[0] == res.epochs["flag"].iloc[0]
     assert (tmp_path / "out" / "audit_star0.png").stat().st_size > 10_000
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
+
+
+def test_unknown_rv_is_at_risk_and_not_corrected(table):
+    t = FULL_MOON
+    df = epochs_frame(star_near_moon(t, 30.0), t, 8.0, np.nan)
+    df["rv_ms"], df["rv_err_ms"] = 3.0, 0.5
+    e = audit(df, table).epochs.iloc[0]
+    assert e["flag"] in ("at_risk", "over_budget")
+    assert "RV unknown" in e["reason"]
+    assert np.isnan(e["bias_ms"]) and np.isnan(e["rv_corrected_ms"])
+    assert e["contamination_ms"] > 0.5 * BUDGET.to_value(u.m / u.s)  # worst case over dv
+
+
+def test_ecsv_units_are_converted(tmp_path):
+    from astropy.table import Table
+
+    tab = Table({"target": ["HD 4628"], "time": ["2027-03-08T07:00:00"],
+                 "exptime_s": [10.0] * u.min, "rv_ms": [-10.5] * u.km / u.s,
+                 "rv_err_ms": [50.0] * u.cm / u.s})
+    path = tmp_path / "e.ecsv"
+    tab.write(path, format="ascii.ecsv")
+    f = read_epochs(path, instrument="neid-hr").frame
+    assert f["exptime_s"].iloc[0] == pytest.approx(600.0)
+    assert f["rv_ms"].iloc[0] == pytest.approx(-10500.0)
+    assert f["rv_err_ms"].iloc[0] == pytest.approx(0.5)
