@@ -1,0 +1,75 @@
+"""``skyaware-sched feasibility``: semester feasibility of a target list (report + CSV)."""
+from __future__ import annotations
+
+
+def register(sub):
+    p = sub.add_parser(
+        "feasibility", help="semester feasibility: how often can each target meet the budget",
+        description="For each target: nights and hours observable, and under the "
+                    "contamination budget for each correction method of the instrument; best "
+                    "and worst months, Moon phase, dv danger windows, the sky - V the star "
+                    "needs; a verdict with reasons. Writes feasibility.csv, program.json, "
+                    "report.md and PNG plots into --out (atomically).")
+    p.add_argument("--site", default=None, help="site id or TOML file (default: the "
+                                                "instrument's site)")
+    p.add_argument("--instrument", default="neid-hr", help="instrument id (default neid-hr)")
+    p.add_argument("--targets", required=True, help="target CSV/ECSV file, or 'demo'")
+    p.add_argument("--start", required=True, help="first night, local date YYYY-MM-DD")
+    p.add_argument("--end", required=True, help="last night, local date YYYY-MM-DD")
+    p.add_argument("--budget", type=float, default=0.10,
+                   help="contamination budget per exposure, m/s (default 0.10)")
+    p.add_argument("--step", type=float, default=10.0, help="slot step, minutes (default 10)")
+    p.add_argument("--methods", default=None,
+                   help="comma-separated correction methods (default: all the instrument has)")
+    p.add_argument("--nights-per-target", type=float, default=None,
+                   help="nights requested per target (default: n_inter_max column, else 1)")
+    p.add_argument("--chunk-size", type=int, default=64, help="targets per chunk (default 64)")
+    p.add_argument("--max-plots", type=int, default=60,
+                   help="calendar plots for the first N targets (default 60)")
+    p.add_argument("--scheduler", default=None,
+                   help="Dask distributed scheduler address (tcp://host:8786) to run on")
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    import math
+
+    from ..errors import InputError
+    from ..feasibility import assess_feasibility, write_report
+    from ..targets import demo_targets, read_targets
+    from ._common import atomic_output_dir
+    from .sky import collect_warnings
+
+    if not (math.isfinite(args.budget) and args.budget > 0):
+        raise InputError(f"budget must be a positive number of m/s, got {args.budget}",
+                         field="--budget")
+    if not (math.isfinite(args.step) and args.step > 0):
+        raise InputError(f"step must be a positive number of minutes, got {args.step}",
+                         field="--step")
+    if args.max_plots < 0:
+        raise InputError("--max-plots must be >= 0", field="--max-plots")
+    targets = demo_targets() if args.targets == "demo" else read_targets(args.targets)
+    methods = None
+    if args.methods:
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    import astropy.units as u
+
+    with collect_warnings() as notes:
+        result = assess_feasibility(
+            targets, args.site, instrument=args.instrument, start=args.start, end=args.end,
+            budget=args.budget * u.m / u.s, step=args.step * u.min, methods=methods,
+            requested_nights=args.nights_per_target, chunk_size=args.chunk_size,
+            max_plots=args.max_plots, scheduler=args.scheduler)
+    result.notes.extend(notes)
+    with atomic_output_dir(args.out) as tmp:
+        written = write_report(result, tmp)
+    p = result.program
+    print(f"{p['targets']} targets, {p['nights']} nights {p['start']}..{p['end']} at "
+          f"{p['site']} with {p['instrument']} ({', '.join(p['methods'])}), budget "
+          f"{100 * p['budget_ms']:.1f} cm/s")
+    print("verdicts: " + ", ".join(f"{k} {v}" for k, v in p["targets_by_verdict"].items()))
+    print(f"hours requested {p['hours_requested']:.1f}, shortfall {p['hours_shortfall']:.1f}, "
+          f"dark hours needed {p['dark_hours_needed']:.1f}")
+    print(f"wrote {len(written)} files to {args.out}")
+    return 0
