@@ -156,9 +156,9 @@ def get_setup(instrument="neid-hr", *, forward_model=None, spectrum=None, airmas
                 not hasattr(spectrum, "__fspath__"):
             key = None
         else:
-            key = (str(instrument), str(spectrum), float(airmass), seeing_arcsec,
-                   sky_fibre_throughput_ratio, float(sky_fibre_star_leak), float(sky_sed_slope),
-                   scheme)
+            key = (str(instrument), str(spectrum), repr(airmass), repr(seeing_arcsec),
+                   repr(sky_fibre_throughput_ratio), repr(sky_fibre_star_leak),
+                   repr(sky_sed_slope), scheme)
     if key is not None and key in _SETUP_CACHE:
         return _SETUP_CACHE[key]
     if forward_model is None:
@@ -212,7 +212,7 @@ def _metadata(setup: Setup, method, engine, exptime_s, realizations, seed):
 def simulate_grid(instrument="neid-hr", method="none", vmag=10.0, sky_sb=20.0, dv_kms=0.0, *,
                   engine: str = "fast", exptime_s=None, realizations: int = 1000, seed: int = 0,
                   airmass: float = 1.0, seeing_arcsec=None, spectrum=None,
-                  sky_fibre_throughput_ratio=None, sky_fibre_star_leak: float = 0.0,
+                  sky_fibre_throughput_ratio=None, sky_fibre_star_leak=0.0,
                   sky_sed_slope: float = 0.0, forward_model=None, progress=None) -> SimulationGrid:
     """Contamination bias, sigma, floor and the paper's full error on a grid.
 
