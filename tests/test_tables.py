@@ -170,7 +170,9 @@ def test_off_grid_accuracy_against_the_law(table):
     assert np.max(np.abs(res.sigma_ms / np.sqrt(vs + vr) - 1)) < 5e-3
     assert np.allclose(res.total_ms, np.abs(res.bias_ms) + res.sigma_ms, rtol=1e-6)
     assert np.max(np.abs(res.floor_ms / analytic_floor(V) - 1)) < 1e-4
-    assert np.all(res.flags == 0)
+    # in the grid, only a sky at least as bright as the star is flagged (UNSAFE)
+    assert np.all(res.flags[S - V >= 0] == 0)
+    assert np.all(res.flags[S - V < 0] == LookupFlag.UNSAFE)
 
 
 def test_antisymmetry_and_monotonic_sky(table):
@@ -230,8 +232,9 @@ def test_out_of_grid_policy(table):
     # fainter star: still within the grid's flux ratios -> not unsafe
     r = table.lookup(17.0, 23.0, 3.9)
     assert r.flags == F.VMAG_FAINT
-    # fainter star beyond the grid's largest sky/star ratio -> unsafe
-    assert table.lookup(17.5, 14.5, 3.9).flags & F.UNSAFE
+    # a sky brighter than the star -> unsafe, on the grid or beyond it
+    assert table.lookup(17.5, 14.5, 3.9).flags == F.VMAG_FAINT | F.UNSAFE
+    assert table.lookup(15.0, 14.5, 3.9).flags == F.UNSAFE
     # brighter sky than the grid: unsafe
     r = table.lookup(8.0, 12.0, 3.9)
     assert r.flags == F.SKY_BRIGHT | F.UNSAFE

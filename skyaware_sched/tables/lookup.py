@@ -30,9 +30,11 @@ and sky), then the flux laws applied with the REAL V and sky. Out-of-grid policy
   the physical laws above carry the value beyond it (bias ~ rho**p = 10**(-0.4 p (sky - V))
   at fixed dv, variances by their laws). Flags ``VMAG_BRIGHT``, ``VMAG_FAINT``,
   ``SKY_FAINT``.
-- Sky brighter than the grid (``SKY_BRIGHT``), or a sky/star flux ratio larger than anywhere
-  on the grid, is beyond the small-ratio regime the scaling relies on: flagged ``UNSAFE``
-  (the scaled value is still returned; callers must treat it as infeasible).
+- Sky brighter than the grid (``SKY_BRIGHT``) is beyond the regime the scaling relies on:
+  flagged ``UNSAFE`` (the scaled value is still returned; callers must treat it as
+  infeasible). So is any sky at least as bright as the star (sky_sb - V < 0 mag, rho >= 1),
+  on the grid or not: there the Gaussian fit follows the sky's peak, the simulator itself
+  can fail (``invalid_cells``) and the numbers are indicative only.
 - |dv| beyond the grid (``DV_FAR``): the bias is 0 (no overlap of the CCF peaks) and the
   variances take their values at the grid's |dv| edge (far field).
 - Non-finite inputs give NaN outputs and ``NONFINITE | UNSAFE``.
@@ -54,6 +56,8 @@ from .format import AXES, FLOOR_ARRAY, TableError, read_table_bytes, read_table_
 
 _LOG2_10_04 = np.float32(0.4 * np.log2(10.0))  # 10**(-0.4 m) = 2**(-_LOG2_10_04 m)
 CHUNK = 1 << 15
+#: sky_sb - V (mag) below which results are flagged UNSAFE: the sky outshines the star
+UNSAFE_BELOW_CONTRAST_MAG = 0.0
 PACKAGE_DATA = "skyaware_sched.error_tables"
 
 
@@ -176,8 +180,8 @@ class ErrorTable:
         with np.errstate(divide="ignore", invalid="ignore"):
             corr = np.where(model > 0, self.floor_grid_ms / model, 1.0)
         self._floor_corr = corr.astype(np.float32)
-        # the largest sky/star flux ratio covered (in magnitudes: smallest sky - V)
-        self._min_contrast_mag = float(self.sky_sb[0] - self.vmag[-1])
+        # sky_sb - V below which a query is UNSAFE (sky at least as bright as the star)
+        self._min_contrast_mag = UNSAFE_BELOW_CONTRAST_MAG
         self._dv_max = np.float32(min(-self.dv_kms[0], self.dv_kms[-1]))
         self._has_nan = any(np.isnan(a).any() for a in self.arrays.values())
 

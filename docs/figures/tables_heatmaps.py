@@ -1,0 +1,55 @@
+"""Generate docs/figures/tables_<instrument>.png: worst-case contamination error over dv.
+
+    python docs/figures/tables_heatmaps.py [--dir DIR] [--out docs/figures]
+
+One figure per instrument with a packaged table (or a table in DIR): a panel per correction
+method (uncorrected first) with the max over dv of |bias| + sigma on the (V, sky) grid at
+the instrument's standard exposure time, and the noise-floor panel (Roy et al. 2020,
+figs. 5-8 style). Also prints the figures used in docs/tables.md.
+"""
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+METHOD_ORDER = ("none", "ccf_subtraction", "model_subtraction", "broadband")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dir", help="directory of table files (default: the packaged tables)")
+    ap.add_argument("--out", default=str(Path(__file__).parent))
+    args = ap.parse_args(argv)
+    from skyaware_sched.tables import ErrorTable, available_tables, load_table
+    from skyaware_sched.tables.plot import plot_instrument
+
+    by_inst = defaultdict(list)
+    if args.dir:
+        for path in sorted(Path(args.dir).glob("*__*.npz")):
+            t = ErrorTable.from_file(path)
+            by_inst[t.instrument].append(t)
+    else:
+        for inst, method in available_tables():
+            by_inst[inst].append(load_table(inst, method))
+    out = Path(args.out)
+    for inst, tables in sorted(by_inst.items()):
+        tables.sort(key=lambda t: METHOD_ORDER.index(t.method)
+                    if t.method in METHOD_ORDER else 99)
+        path = plot_instrument(tables, out / f"tables_{inst}.png")
+        print(f"wrote {path}")
+        for t in tables:
+            wc = t.worst_case()
+            tot = wc["total_ms"]
+            paper = (t.vmag >= 6) & (t.vmag <= 12)
+            sky = (t.sky_sb >= 16) & (t.sky_sb <= 22)
+            sub = tot[np.ix_(paper, sky)]
+            ok = np.isfinite(sub)
+            print(f"  {t.method:<18} worst over V 6-12, sky 16-22: {np.max(sub[ok]):9.4g} m/s;"
+                  f" whole grid (finite): {np.nanmax(tot):9.4g} m/s")
+
+
+if __name__ == "__main__":
+    main()
