@@ -58,8 +58,8 @@ from the site to the solar-system barycentre along the star's direction, up to ~
 The arrival time at the site is found by fixed-point iteration, t_TDB = BJD - delay(t_TDB),
 with astropy's ``Time.light_travel_time(kind="barycentric", location=site)`` (builtin
 ERFA epv00 ephemeris, star direction from its catalogue position); the delay changes by
-< 1e-4 s per s, so three iterations converge to < 1 microsecond, and the ephemeris is good
-to ~0.01 s. TDB is converted to UTC by astropy (ERFA: TDB-TT at the site, TT-TAI = 32.184 s,
+< 1e-4 s per s, so the first iteration is off by < 0.05 s and the second by < 10
+microseconds, and the ephemeris is good to ~0.01 s. TDB is converted to UTC by astropy (ERFA: TDB-TT at the site, TT-TAI = 32.184 s,
 leap seconds). The result is the UTC at the site to << 1 s; the Shapiro delay (< 0.0001 s)
 and the star's proper motion since the catalogue epoch (ms) do not matter for the sky.
 
@@ -242,8 +242,9 @@ def read_epochs(epochs, targets=None, *, instrument=None, method=None, site=None
     rows that do not carry their own ra/dec/vmag). ``instrument``, ``method``, ``site``,
     ``exptime_s`` fill rows that have no value. Raises InputError naming file, row, column.
     """
+    from .instruments import load_instrument
     from .sites import load_site
-    from .targets import TargetList, VMAG_RANGE, RV_LIMIT_KMS, demo_targets, read_targets
+    from .targets import VMAG_RANGE, RV_LIMIT_KMS, demo_targets, read_targets
     from .times import parse_time
 
     if time_at not in ("mid", "start"):
@@ -287,9 +288,12 @@ def read_epochs(epochs, targets=None, *, instrument=None, method=None, site=None
     if "rv_err_ms" in colmap and "rv_ms" not in colmap:
         raise InputError("rv_err_ms given without rv_ms", file=file, field=colmap["rv_err_ms"])
 
+    cells = {canon: [str(x).strip() for x in raw[col].tolist()]
+             for canon, col in colmap.items()}
+
     def cell(canon, i):
-        col = colmap.get(canon)
-        return "" if col is None else str(raw[col].iloc[i]).strip()
+        col = cells.get(canon)
+        return "" if col is None else col[i]
 
     def label(canon):
         return colmap.get(canon, canon)
@@ -418,8 +422,6 @@ def read_epochs(epochs, targets=None, *, instrument=None, method=None, site=None
         else:
             raise InputError("no instrument: give an instrument column or --instrument",
                              file=file, row=r, field=label("instrument"))
-        from .instruments import load_instrument
-
         inst = load_instrument(inst_id)
         meth = cell("method", i)
         meth = meth if meth.lower() not in _MISSING else (method or "none")
@@ -506,11 +508,11 @@ def _mid_times_utc(frame: pd.DataFrame, tcol: str, targets) -> Time:
     return Time(out, format="jd", scale="utc")
 
 
-def bjd_tdb_to_utc(bjd_tdb, coord, location, *, iterations: int = 3) -> Time:
+def bjd_tdb_to_utc(bjd_tdb, coord, location, *, iterations: int = 2) -> Time:
     """UTC arrival time at ``location`` of a light signal time-stamped ``bjd_tdb`` (JD).
 
     Inverts BJD_TDB = t_TDB + Roemer delay(t) by fixed-point iteration with astropy's
-    ``light_travel_time(kind="barycentric")`` (module docstring; converges to < 1 us).
+    ``light_travel_time(kind="barycentric")`` (module docstring; two iterations: < 10 us).
     """
     from astropy.coordinates import SkyCoord
 
