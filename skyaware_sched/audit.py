@@ -663,6 +663,10 @@ def audit_epochs(epochs, targets=None, *, instrument=None, method: str | None = 
                                 sky_sb=sky_meas[sel][None, :] if bool(grp["sky"].iloc[0])
                                 else None)
         tab = _table_for(table, inst_id, meth)
+        if tab is None:
+            from .tables import load_table
+
+            tab = load_table(inst_id, meth)  # the packaged table (cached), named below
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             fc = forecast_exposures(target, [seg_starts[j:j + 1] for j in range(len(sel))],
@@ -671,7 +675,7 @@ def audit_epochs(epochs, targets=None, *, instrument=None, method: str | None = 
                                     conditions=conditions, table=tab, sample_step_s=step)
         n_calls += 1
         tables_used[f"{inst_id}/{meth}"] = getattr(tab, "source", "") or \
-            (tab.metadata.get("source", "") if tab is not None else "packaged")
+            str(tab.metadata.get("source", ""))
         for key in out_keys:
             if key in fc.arrays:
                 res[key][sel] = np.asarray(fc.arrays[key], float)[0]
@@ -896,7 +900,7 @@ def write_report(result: AuditResult, out_dir, *, title: str = "Solar-contaminat
                  f"- budget: {100 * m['budget_ms']:.3g} cm/s per exposure (contamination "
                  f"error = |bias| + sigma); at risk above {m['at_risk_fraction']:g} x budget "
                  "or when the prediction cannot be trusted",
-                 f"- error tables: " + ", ".join(f"{k} ({v})" for k, v in m["tables"].items()),
+                 "- error tables: " + ", ".join(f"{k} ({v})" for k, v in m["tables"].items()),
                  ]
         if m["ignored_columns"]:
             lines.append(f"- ignored columns: {', '.join(m['ignored_columns'])}")
