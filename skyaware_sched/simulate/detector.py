@@ -151,6 +151,20 @@ class EchelleFormat:
                 "blaze": "scalar Littrow sinc^2(m (lambda - lambda_c)/lambda)"}
 
 
+def _phase_factors(df: float, n: int, du: np.ndarray, block: int = 512) -> np.ndarray:
+    """exp(-2 pi i q df du) for q = 0..n-1 and every shift du: (n_du, n). Built as the
+    product of two exactly computed factors, exp(-2 pi i (b block) df du) x
+    exp(-2 pi i j df du) with q = b block + j, which is accurate to ~1e-16 and several times
+    faster than a cosine and a sine per element."""
+    n_blocks = -(-n // block)
+    j = np.arange(block)
+    b = np.arange(n_blocks) * block
+    fine = np.exp((-2j * np.pi * df) * du[:, None] * j[None, :])          # (n_du, block)
+    coarse = np.exp((-2j * np.pi * df) * du[:, None] * b[None, :])        # (n_du, n_blocks)
+    out = coarse[:, :, None] * fine[:, None, :]
+    return out.reshape(du.size, n_blocks * block)[:, :n]
+
+
 class BinnedSpectrumOperator:
     """Convolution to R and binning onto the global pixel grid of an :class:`EchelleFormat`,
     with exact velocity shifts, for one high-resolution normalised spectrum.
@@ -221,10 +235,7 @@ class BinnedSpectrumOperator:
         from scipy.fft import irfft
 
         du = C_KMS * np.log1p(dv / C_KMS)  # velocity-coordinate shift
-        arg = (-2.0 * np.pi) * self.freq[None, :] * du[:, None]
-        coeffs = np.empty(arg.shape, dtype=complex)
-        coeffs.real = np.cos(arg)
-        coeffs.imag = np.sin(arg)
+        coeffs = _phase_factors(self.freq[1] if self.freq.size > 1 else 0.0, self.freq.size, du)
         coeffs *= self._spec[None, :]
         # exact decimation: X_d[q] = sum_{l>=0} X[q + l N_d] + sum_{l>=1} conj(X[l N_d - q])
         n_d, n_half, n_keep = self.n_pix_ext, self._n_half, coeffs.shape[1]
