@@ -154,8 +154,9 @@ class EchelleFormat:
 def _phase_factors(df: float, n: int, du: np.ndarray, block: int = 512) -> np.ndarray:
     """exp(-2 pi i q df du) for q = 0..n-1 and every shift du: (n_du, n). Built as the
     product of two exactly computed factors, exp(-2 pi i (b block) df du) x
-    exp(-2 pi i j df du) with q = b block + j, which is accurate to ~1e-16 and several times
-    faster than a cosine and a sine per element."""
+    exp(-2 pi i j df du) with q = b block + j: as accurate as evaluating each phase directly
+    (both are limited by the rounding of the argument, ~1e-13 rad at 100 km/s) and several
+    times faster than a cosine and a sine per element."""
     n_blocks = -(-n // block)
     j = np.arange(block)
     b = np.arange(n_blocks) * block
