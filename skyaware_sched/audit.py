@@ -103,7 +103,7 @@ from astropy.time import Time
 from .errors import InputError
 
 __all__ = ["EpochTable", "AuditResult", "read_epochs", "audit_epochs", "write_report",
-           "bjd_tdb_to_utc", "weighted_rms", "FLAGS", "EPOCH_COLUMN_ALIASES"]
+           "plot_target", "bjd_tdb_to_utc", "weighted_rms", "FLAGS", "EPOCH_COLUMN_ALIASES"]
 
 #: flag values, from best to worst
 FLAGS = ("safe", "at_risk", "over_budget")
@@ -814,12 +814,12 @@ def _slug(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "_", str(name)).strip("_") or "target"
 
 
-def plot_target(result: AuditResult, name: str, path) -> None:
+def plot_target(result: AuditResult, name: str, path=None):
     """Two panels: the RVs (or, without RVs, the contamination error) coloured by the
-    predicted contamination error / budget, and the predicted bias +/- sigma under it."""
-    import matplotlib
+    predicted contamination error / budget, and the predicted bias +/- sigma under it.
 
-    matplotlib.use("Agg")
+    Saves a PNG to ``path`` and closes the figure, or (``path`` None) returns the
+    matplotlib Figure (e.g. for ``st.pyplot``)."""
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
 
@@ -875,8 +875,11 @@ def plot_target(result: AuditResult, name: str, path) -> None:
     for label in ax2.get_xticklabels():
         label.set_rotation(25)
         label.set_horizontalalignment("right")
+    if path is None:
+        return fig
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return None
 
 
 def write_report(result: AuditResult, out_dir, *, title: str = "Solar-contamination audit",
