@@ -45,7 +45,8 @@ Measured conditions
 -------------------
 ``Conditions`` overrides the predictions: ``seeing_arcsec`` (zenith, V band; scaled by
 airmass^0.6), ``transparency`` (star flux fraction, 0-1], and ``sky_sb`` (a measured total V
-sky brightness, mag/arcsec^2). A measured sky replaces the model's total; the non-solar part
+sky brightness, mag/arcsec^2). Seeing and sky may be scalars, per target (n_targets,) or per
+(target, slot) arrays (each slot's value holds over its block). A measured sky replaces the model's total; the non-solar part
 keeps its model value and the solar-type components are scaled together so that the total
 matches (a measured sky fainter than the model's non-solar part leaves no solar light).
 """
@@ -102,14 +103,16 @@ class ObservingLimits:
 class Conditions:
     """Measured conditions that override the predictions (see the module docstring)."""
 
-    seeing_arcsec: float | None = None
+    seeing_arcsec: object = None
     transparency: float = 1.0
     sky_sb: object = None
 
     def __post_init__(self):
-        if self.seeing_arcsec is not None and not (0.1 <= self.seeing_arcsec <= 10.0):
-            raise InputError(f"seeing must be 0.1-10 arcsec, got {self.seeing_arcsec}",
-                             field="seeing")
+        if self.seeing_arcsec is not None:
+            seeing = np.asarray(self.seeing_arcsec, dtype=float)
+            if not np.all((seeing >= 0.1) & (seeing <= 10.0)):
+                raise InputError(f"seeing must be 0.1-10 arcsec, got {self.seeing_arcsec}",
+                                 field="seeing")
         if not (0.0 < self.transparency <= 1.0):
             raise InputError(f"transparency must be in (0, 1], got {self.transparency}",
                              field="transparency")
@@ -298,6 +301,24 @@ class _SampleGrid:
         return values[self.rows, self.mid] if values.ndim == 2 else values[self.mid]
 
 
+def _on_grid(value, sg: "_SampleGrid", n_t: int) -> np.ndarray:
+    """A condition given as a scalar, per target (n_t,) or per (target, slot) on the grid.
+
+    Per-slot values hold over each slot's block (the grid point's latest slot start)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 2:
+        if arr.shape != (n_t, len(sg.g0)):
+            raise InputError(f"a per-(target, slot) condition must be shaped "
+                             f"({n_t}, {len(sg.g0)}), got {arr.shape}", field="conditions")
+        return arr[:, sg.slot_of_grid]
+    if arr.ndim == 1:
+        if arr.shape != (n_t,):
+            raise InputError(f"a per-target condition must have {n_t} values, got {arr.size}",
+                             field="conditions")
+        return np.broadcast_to(arr[:, None], (n_t, sg.n_grid))
+    return np.broadcast_to(arr, (n_t, sg.n_grid))
+
+
 def _as_segments(starts) -> list[Time]:
     """Block starts as a list of uniform, increasing Time runs (InputError otherwise)."""
     from .ephemeris import as_time_array
@@ -402,12 +423,7 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     solar_names = [c for c in SOLAR_COMPONENTS if c in comp_nl]
     nonsolar_nl = sum(comp_nl[c] for c in comp_nl if not sky.is_solar[c])
     if conditions.sky_sb is not None:
-        measured = sb_to_nl(np.asarray(conditions.sky_sb, dtype=float))
-        if measured.ndim == 2:  # per (target, slot): hold each slot's value over its block
-            measured_nl = measured[:, sg.slot_of_grid]
-        else:  # scalar, or per target
-            measured_nl = np.broadcast_to(measured.reshape(-1, 1) if measured.ndim else
-                                          measured, (n_t, n_grid))
+        measured_nl = sb_to_nl(_on_grid(conditions.sky_sb, sg, n_t))
         solar_model = sum(comp_nl[c] for c in solar_names)
         solar_meas = np.maximum(measured_nl - nonsolar_nl, 0.0)
         scale = np.divide(solar_meas, solar_model, out=np.zeros_like(solar_model),
@@ -439,8 +455,8 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
 
     # effective V -----------------------------------------------------------------------
     airmass_ref, seeing_ref = reference_conditions(table, inst)
-    seeing0 = conditions.seeing_arcsec if conditions.seeing_arcsec is not None else \
-        site.seeing_arcsec
+    seeing0 = _on_grid(conditions.seeing_arcsec if conditions.seeing_arcsec is not None
+                       else site.seeing_arcsec, sg, n_t)
     airmass = np.array(sky.airmass, dtype=float)
     airmass_c = np.clip(airmass, 1.0, 40.0)
     # seeing FWHM grows as airmass^0.6; beyond airmass 3 nothing is observable, so the

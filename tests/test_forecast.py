@@ -195,3 +195,21 @@ def test_every_forecast_carries_the_same_arrays(fc, targets, slots, table):
     empty = forecast_exposures(targets[[]], slots, "kpno", table=table)
     assert set(fc.arrays) == set(_FLOAT_ARRAYS) | set(_BOOL_ARRAYS) == set(empty.arrays)
     assert set(fc.per_time) == set(_PER_TIME) == set(empty.per_time)
+
+
+def test_per_slot_seeing_equals_separate_calls(targets, slots, table):
+    """Seeing given per (target, slot) gives what two calls with scalar seeings give."""
+    good = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0,
+                              conditions=Conditions(seeing_arcsec=0.6))
+    bad = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0,
+                             conditions=Conditions(seeing_arcsec=1.6))
+    half = np.zeros(good.shape, bool)
+    half[:, ::2] = True
+    mixed = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=600.0,
+                               conditions=Conditions(seeing_arcsec=np.where(half, 0.6, 1.6)))
+    # 600-s blocks on a 600-s step: each block sees only its own slot's value
+    np.testing.assert_allclose(mixed.vmag_eff, np.where(half, good.vmag_eff, bad.vmag_eff),
+                               atol=2e-3)
+    assert np.all(bad.vmag_eff > good.vmag_eff)  # worse seeing, less light in the fibre
+    with pytest.raises(InputError, match="seeing"):
+        Conditions(seeing_arcsec=[0.8, 20.0])
