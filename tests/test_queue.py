@@ -185,10 +185,13 @@ def test_small_instance_matches_brute_force():
 
 
 def test_determinism_fixed_seed_workers_deterministic_time():
-    problem = random_night(n=40, seed=5)
+    # 0.1 deterministic units: phase 1 is proven optimal but the tie-break phase is cut by the
+    # limit (its cost still falls with more time), so the search trajectory itself must repeat
+    problem = random_night(n=60, seed=5)
     runs = [solve_cpsat(problem, time_limit_s=None, num_workers=2, seed=7,
-                        deterministic_time=1.0) for _ in range(2)]
+                        deterministic_time=0.1) for _ in range(2)]
     assert runs[0].visits == runs[1].visits
+    assert runs[0].solver.details["tie_break_cost"] == runs[1].solver.details["tie_break_cost"]
     assert runs[0].solver.objective == runs[1].solver.objective
     assert check_result(runs[0]) == []
 
@@ -278,6 +281,9 @@ def test_from_frame_maps_forecast_rows():
         "observable": problem.observable[keep], "total_ms": problem.contamination_ms[keep],
         "airmass": problem.airmass[keep]})
     frame.loc[0, "start_utc"] = problem.start.isot
+    frame["unsafe"] = False
+    first_ok = int(np.flatnonzero(frame["observable"].to_numpy())[0])
+    frame.loc[first_ok, "unsafe"] = True  # outside the table's regime: never under budget
     targets = pd.DataFrame({"name": problem.names, "priority": problem.priority,
                             "exptime_s": problem.exptime_s, "visits": problem.visits,
                             "min_separation_h": problem.min_spacing_h,
@@ -286,9 +292,16 @@ def test_from_frame_maps_forecast_rows():
                                       overheads=problem.overheads, n_slots=problem.n_slots)
     assert rebuilt.observable.shape == problem.observable.shape
     assert np.array_equal(rebuilt.observable, problem.observable)
-    both = rebuilt.observable
+    both = rebuilt.observable & np.isfinite(rebuilt.contamination_ms)
+    assert both.sum() == problem.observable.sum() - 1  # all but the unsafe row
     assert np.allclose(rebuilt.contamination_ms[both], problem.contamination_ms[both])
-    assert np.array_equal(rebuilt.visit_start_ok(), problem.visit_start_ok())
+    t_u = int(np.flatnonzero(problem.names == frame.loc[first_ok, "target"])[0])
+    s_u = int(frame.loc[first_ok, "slot"])
+    assert np.isinf(rebuilt.contamination_ms[t_u, s_u])
+    expected = problem.subset(np.arange(problem.n_targets))  # a copy
+    expected.contamination_ms = problem.contamination_ms.copy()
+    expected.contamination_ms[t_u, s_u] = np.inf
+    assert np.array_equal(rebuilt.visit_start_ok(), expected.visit_start_ok())
 
 
 def test_bad_input_raises_input_error():

@@ -358,7 +358,9 @@ class QueueProblem:
         DataFrame with those columns. ``frame`` needs ``target`` (a name in targets),
         ``slot`` (int index from 0) or ``start_utc`` (ISO / Time, then ``start`` defaults to the
         earliest), ``observable`` (bool), and optionally ``total_ms`` (contamination error),
-        ``airmass``, ``altitude_deg``, ``azimuth_deg``. Missing (target, slot) rows are not
+        ``airmass``, ``altitude_deg``, ``azimuth_deg``, ``unsafe`` (True = never under budget),
+        ``exptime_s`` and ``n_exp`` (per target, used when the target list lacks them; the
+        frame's exptime_s wins). Missing (target, slot) rows are not
         observable. ``n_slots`` fixes the grid length (default: up to the last row's slot).
         """
         import pandas as pd
@@ -413,12 +415,37 @@ class QueueProblem:
             raise InputError(f"forecast frame has no '{observable_column}' column",
                              field=observable_column)
         coords = col(targets, "coords")
-        epv = col(targets, "exposures_per_visit", 1)
+
+        def per_target(column):
+            """A per-target value the forecast repeats on its rows (first row of each target);
+            NaN for targets without rows, None without the column."""
+            if column not in frame:
+                return None
+            first = pd.Series(frame[column].to_numpy(dtype=float), index=rows)
+            first = first.groupby(level=0).first()
+            out = np.full(len(names), np.nan)
+            out[first.index.to_numpy()] = first.to_numpy()
+            return out
+
+        epv = col(targets, "exposures_per_visit")
+        if epv is None:
+            n_exp = per_target("n_exp")
+            epv = 1 if n_exp is None else np.nan_to_num(n_exp, nan=1.0).astype(int)
+        exptime = col(targets, "exptime_s")
+        frame_exptime = per_target("exptime_s")
+        if frame_exptime is not None:  # the exposure time the forecast predicted for wins
+            exptime = (frame_exptime if exptime is None else
+                       np.where(np.isfinite(frame_exptime), frame_exptime, exptime))
+        contamination = grid(contamination_column, np.nan)
+        if contamination is not None and "unsafe" in frame:
+            unsafe = grid("unsafe", False, bool)
+            contamination[unsafe] = np.inf  # outside the tables' valid regime: never under budget
         return cls(start=start, names=names, priority=col(targets, "priority"),
-                   exptime_s=col(targets, "exptime_s"), observable=observable, slot_s=slot_s,
+                   exptime_s=exptime, observable=observable, slot_s=slot_s,
                    exposures_per_visit=epv, visits=col(targets, "visits", 1),
-                   min_spacing_h=col(targets, "min_separation_h", 0.0),
-                   contamination_ms=grid(contamination_column, np.nan),
+                   min_spacing_h=np.nan_to_num(np.asarray(col(targets, "min_separation_h", 0.0),
+                                                          dtype=float), nan=0.0),
+                   contamination_ms=contamination,
                    airmass=grid(airmass_column, np.nan), coords=coords,
                    alt_deg=grid(alt_column, np.nan), az_deg=grid(az_column, np.nan),
                    location=location, budget=budget or Budget(),
