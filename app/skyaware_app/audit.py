@@ -1,0 +1,152 @@
+"""Audit: the predicted solar contamination of RV epochs already taken
+(skyaware_sched.audit.audit_epochs): per-epoch flags and bias, corrected RVs."""
+from __future__ import annotations
+
+import hashlib
+import tempfile
+from pathlib import Path
+
+import altair as alt
+import astropy.units as u
+import numpy as np
+import pandas as pd
+import streamlit as st
+
+from skyaware_sched.errors import InputError
+
+from .common import MAX_UPLOAD_BYTES, Inputs, current_targets, get_table, show_input_error, \
+    table_key
+
+FLAG_COLOURS = alt.Scale(domain=["safe", "at_risk", "over_budget"],
+                         range=["#2ca02c", "#ff7f0e", "#d62728"])
+EPOCH_COLUMNS = ["row", "target", "mid_utc", "exptime_s", "altitude_deg", "moon_sep_deg",
+                 "moon_illumination", "sky_solar_sb", "dv_kms", "dominant_component",
+                 "bias_ms", "sigma_ms", "contamination_ms", "flag", "reason", "rv_ms",
+                 "rv_corrected_ms"]
+
+
+def _audit_module():
+    try:
+        from skyaware_sched import audit
+    except ImportError as exc:  # not in this version
+        return None, str(exc)
+    return audit, ""
+
+
+@st.cache_resource(show_spinner=False, max_entries=16)
+def run_audit(epochs_key: str, data: bytes, filename: str, targets_key: str, _targets,
+              instrument: str, method: str, site: str, budget_cm_s: float, table_id: str,
+              _table):
+    """audit_epochs on an uploaded epochs file (InputError names the uploaded file)."""
+    audit, _ = _audit_module()
+    suffix = Path(filename).suffix.lower()
+    suffix = suffix if suffix in (".csv", ".ecsv", ".txt") else ".csv"
+    tables = {(instrument, method): _table} if _table is not None else None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"epochs{suffix}"
+        path.write_bytes(data)
+        try:
+            return audit.audit_epochs(path, _targets, instrument=instrument, method=method,
+                                      budget=budget_cm_s * u.cm / u.s, site=site, table=tables)
+        except InputError as exc:
+            raise InputError(exc.reason, file=filename, row=exc.row, field=exc.field) from None
+
+
+def _epochs_upload():
+    """(bytes, name) of the epochs file: the uploader, or the test hook ``_test_epochs``."""
+    hook = st.session_state.get("_test_epochs")
+    if hook is not None:
+        return hook
+    up = st.file_uploader("Epochs file (CSV or ECSV, at most 2 MB): target, time (mid-"
+                          "exposure UTC) or jd/mjd/bjd/rjd, exptime_s, optional rv_ms, "
+                          "rv_err_ms, sky_sb, seeing, instrument (DACE columns accepted)",
+                          type=["csv", "ecsv", "txt"], key="epochs_file")
+    if up is None:
+        return None, None
+    return up.getvalue(), up.name
+
+
+def render(inp: Inputs):
+    st.header("Audit of RV epochs")
+    audit, why = _audit_module()
+    if audit is None:
+        st.warning(f"The audit is not available in this version ({why}).")
+        return
+    targets, key = current_targets()
+    if targets is None:
+        return
+    st.caption("Target names are matched to the target list chosen in the sidebar; rows "
+               "with their own ra, dec and vmag define their star. Epochs without an "
+               "instrument column use the sidebar's instrument and method.")
+    data, name = _epochs_upload()
+    if data is None:
+        st.info("Upload an epochs file to audit it.")
+        return
+    if len(data) > MAX_UPLOAD_BYTES:
+        st.error(f"{name} is {len(data) / 1e6:.1f} MB; the limit is "
+                 f"{MAX_UPLOAD_BYTES / 2**20:.0f} MB")
+        return
+    table, _ = get_table(inp.instrument, inp.method)
+    try:
+        with st.spinner("Auditing the epochs..."):
+            result = run_audit(hashlib.sha256(data).hexdigest()[:16], data, name, key, targets,
+                               inp.instrument, inp.method, inp.site, float(inp.budget_cm_s),
+                               table_key(table), table)
+    except InputError as exc:
+        show_input_error(exc, what="epochs file", file=name if exc.file == name else None)
+        return
+    ep = result.epochs
+    s = result.targets
+    c = st.columns(4)
+    c[0].metric("Epochs", len(ep))
+    c[1].metric("Safe", int((ep["flag"] == "safe").sum()))
+    c[2].metric("At risk", int((ep["flag"] == "at_risk").sum()))
+    c[3].metric("Over budget", int((ep["flag"] == "over_budget").sum()))
+    st.subheader("Per target")
+    show = s.copy()
+    for col in ("max_abs_bias_ms", "rms_bias_ms", "median_contamination_ms",
+                "max_contamination_ms"):
+        show[col.replace("_ms", "_cm_s")] = show.pop(col) * 100.0
+    st.dataframe(show, hide_index=True, width="stretch", key="audit_targets")
+    st.subheader("Per epoch")
+    cols = [col for col in EPOCH_COLUMNS if col in ep.columns]
+    st.dataframe(ep[cols], hide_index=True, width="stretch", key="audit_epochs")
+    st.download_button("Download audit.csv", ep.to_csv(index=False), file_name="audit.csv",
+                       mime="text/csv", key="dl_audit")
+
+    names = list(pd.unique(ep["target"]))
+    who = st.selectbox("Plot target", names, key="audit_plot_target")
+    df = result.for_target(who).copy()
+    df["time"] = pd.to_datetime(df["mid_utc"].astype(str), format="ISO8601")
+    df["contamination_cm_s"] = df["contamination_ms"] * 100.0
+    df["bias_cm_s"] = df["bias_ms"] * 100.0
+    df["lo"] = (df["bias_ms"] - df["sigma_ms"]) * 100.0
+    df["hi"] = (df["bias_ms"] + df["sigma_ms"]) * 100.0
+    budget = inp.budget_cm_s
+    pts = alt.Chart(df).mark_circle(size=60).encode(
+        x=alt.X("time:T", title="mid-exposure (UTC)"),
+        y=alt.Y("contamination_cm_s:Q", scale=alt.Scale(type="log"),
+                title="|bias| + sigma (cm/s)"),
+        color=alt.Color("flag:N", scale=FLAG_COLOURS),
+        tooltip=["row", "mid_utc", "flag", "reason",
+                 alt.Tooltip("contamination_cm_s:Q", format=".3g")])
+    rule = alt.Chart(pd.DataFrame({"y": [budget]})).mark_rule(color="red",
+                                                                strokeDash=[4, 4]).encode(y="y")
+    st.altair_chart(alt.layer(pts, rule, title=f"{who}: predicted contamination per epoch "
+                                                "(red: budget)").properties(height=280),
+                    width="stretch")
+    bars = alt.Chart(df).mark_rule().encode(x="time:T", y=alt.Y("lo:Q", title="bias (cm/s)"),
+                                            y2="hi:Q")
+    dots = alt.Chart(df).mark_circle(size=40).encode(
+        x=alt.X("time:T", title="mid-exposure (UTC)"), y="bias_cm_s:Q",
+        color=alt.Color("flag:N", scale=FLAG_COLOURS))
+    st.altair_chart(alt.layer(bars, dots, title="Predicted bias +/- sigma").properties(
+        height=220), width="stretch")
+    if np.isfinite(df["rv_ms"]).any():
+        rv = df.melt(id_vars=["time"], value_vars=["rv_ms", "rv_corrected_ms"],
+                     var_name="series", value_name="m_s")
+        st.altair_chart(alt.Chart(rv, title="Measured and corrected RVs").mark_point().encode(
+            x=alt.X("time:T", title="mid-exposure (UTC)"), y=alt.Y("m_s:Q", title="RV (m/s)"),
+            color="series:N", shape="series:N").properties(height=240), width="stretch")
+    if result.meta.get("ignored_columns"):
+        st.caption("Ignored columns: " + ", ".join(result.meta["ignored_columns"]))

@@ -1,0 +1,300 @@
+"""Inputs and cached calls into the package shared by every page of the planner.
+
+The app computes nothing of its own: every number comes from ``skyaware_sched``
+(targets, sky, forecast, nightly, tables, velocity, feasibility, audit). This module holds
+the sidebar inputs and the cached wrappers (``st.cache_resource`` for objects that are
+expensive to build and never mutated: target lists, error tables, night plans, forecasts).
+
+User tables: if the environment variable ``SKYAWARE_SCHED_TABLE_DIR`` names a directory,
+``<instrument>__<method>.npz`` files in it (written by ``skyaware-sched tables build`` or
+:func:`skyaware_sched.tables.format.write_table_file`) are used before the packaged ones;
+``SKYAWARE_SCHED_PACKAGED_TABLES=0`` ignores the packaged tables (only the directory's).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from dataclasses import dataclass
+from datetime import date, datetime, timedelta
+from pathlib import Path
+
+import streamlit as st
+
+from skyaware_sched.errors import InputError
+
+#: upload size limit for target and epoch files (bytes)
+MAX_UPLOAD_BYTES = 2 * 1024 * 1024
+#: CP-SAT wall-clock limit used by the app (s); the CLI default is 30 s
+DEFAULT_TIME_LIMIT_S = 2.0
+TABLE_DIR_ENV = "SKYAWARE_SCHED_TABLE_DIR"
+PACKAGED_ENV = "SKYAWARE_SCHED_PACKAGED_TABLES"
+PAGES = ("Tonight", "Target explorer", "Feasibility", "Tables", "Audit")
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What the sidebar asks for (shared by every page)."""
+
+    targets_key: str          # digest of the target file (or "demo")
+    targets_label: str
+    instrument: str
+    site: str                 # site id actually used
+    method: str
+    night: date               # local date on which the night begins
+    semester: tuple           # (start date, end date)
+    budget_cm_s: float
+    time_limit_s: float
+    step_min: float
+    astroplan_baseline: bool
+
+    @property
+    def budget_ms(self) -> float:
+        return self.budget_cm_s / 100.0
+
+
+# ----------------------------------------------------------------------------- errors
+
+def show_input_error(exc: InputError, *, what: str = "input", file: str | None = None):
+    """Show an InputError in the page: file, row and column, then the reason."""
+    where = []
+    name = file or exc.file
+    if name:
+        where.append(f"file **{Path(str(name)).name}**")
+    if exc.row is not None:
+        where.append(f"row **{exc.row}**")
+    if exc.field is not None:
+        where.append(f"column **{exc.field}**" if exc.row is not None or name
+                     else f"**{exc.field}**")
+    head = f"Problem with the {what}" + (" (" + ", ".join(where) + ")" if where else "")
+    st.error(f"{head}: {exc.reason}", icon=":material/error:")
+
+
+# ----------------------------------------------------------------------------- targets
+
+@st.cache_resource(show_spinner=False, max_entries=32)
+def parse_targets(data: bytes, filename: str):
+    """TargetList from the bytes of an uploaded CSV/ECSV file (InputError names the file)."""
+    from skyaware_sched.targets import read_targets
+
+    suffix = Path(filename).suffix.lower()
+    suffix = suffix if suffix in (".csv", ".ecsv", ".txt") else ".csv"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"upload{suffix}"
+        path.write_bytes(data)
+        try:
+            targets = read_targets(path)
+        except InputError as exc:
+            raise InputError(exc.reason, file=filename, row=exc.row, field=exc.field) from None
+    targets.source = filename
+    return targets
+
+
+@st.cache_resource(show_spinner=False)
+def demo_targets():
+    from skyaware_sched.targets import demo_targets as demo
+
+    return demo()
+
+
+def current_targets():
+    """(targets, key) for the sidebar choice; (None, None) after showing an error."""
+    key = st.session_state.get("_targets_key", "demo")
+    if key == "demo":
+        return demo_targets(), "demo"
+    data, name = st.session_state.get("_targets_upload", (None, None))
+    if not key or data is None:
+        st.info("Upload a target file (CSV or ECSV) in the sidebar, or choose the demo list.")
+        return None, None
+    try:
+        return parse_targets(data, name), key
+    except InputError as exc:
+        show_input_error(exc, what="target file", file=name)
+        return None, None
+
+
+# ----------------------------------------------------------------------------- tables
+
+def _table_dir() -> Path | None:
+    value = os.environ.get(TABLE_DIR_ENV)
+    return Path(value) if value else None
+
+
+def _use_packaged() -> bool:
+    return os.environ.get(PACKAGED_ENV, "1").strip().lower() not in ("0", "no", "false")
+
+
+@st.cache_resource(show_spinner=False, max_entries=64)
+def _load_table(instrument: str, method: str, table_dir: str, packaged: bool):
+    from skyaware_sched.tables import load_table
+    from skyaware_sched.tables.lookup import table_filename
+
+    if table_dir:
+        path = Path(table_dir) / table_filename(instrument, method)
+        if path.is_file():
+            return load_table(instrument, method, path=path)
+    if not packaged:
+        raise InputError(f"no table for {instrument}/{method} in {table_dir or '(no directory)'}"
+                         f" and the packaged tables are switched off ({PACKAGED_ENV}=0)")
+    return load_table(instrument, method)
+
+
+def get_table(instrument: str, method: str):
+    """(ErrorTable or None, message): the table for an instrument and method."""
+    try:
+        d = _table_dir()
+        return _load_table(instrument, method, str(d) if d else "", _use_packaged()), ""
+    except InputError as exc:
+        return None, exc.reason
+
+
+def available_tables() -> list[tuple[str, str]]:
+    """(instrument, method) pairs with a table: packaged, plus the user table directory."""
+    from skyaware_sched.tables import available_tables as packaged
+
+    pairs = set(packaged()) if _use_packaged() else set()
+    d = _table_dir()
+    if d and d.is_dir():
+        for f in d.glob("*__*.npz"):
+            pairs.add(tuple(f.stem.split("__", 1)))
+    return sorted(pairs)
+
+
+def missing_table_message(instrument: str, method: str, reason: str) -> str:
+    return (f"No contamination-error table for **{instrument}** with correction method "
+            f"**{method}** in this installation, so no contamination can be predicted for "
+            f"it. ({reason}) Tables are generated by the simulator "
+            f"(`skyaware-sched tables build`) and shipped in `skyaware_sched/error_tables/`; "
+            f"a directory of your own tables can be given with `{TABLE_DIR_ENV}`.")
+
+
+# ----------------------------------------------------------------------------- plans
+
+@st.cache_resource(show_spinner=False, max_entries=24)
+def night_plan(targets_key: str, _targets, night: str, site: str, instrument: str,
+               method: str, budget_cm_s: float, time_limit_s: float, step_min: float,
+               baselines: tuple, table_key: str, _table):
+    """skyaware_sched.nightly.plan_night, cached on its inputs."""
+    import astropy.units as u
+
+    from skyaware_sched.nightly import plan_night
+
+    return plan_night(_targets, night, site=site, instrument=instrument, method=method,
+                      budget=budget_cm_s * u.cm / u.s, time_limit_s=time_limit_s, seed=0,
+                      step=step_min * u.min, baselines=baselines, table=_table)
+
+
+@st.cache_resource(show_spinner=False, max_entries=24)
+def night_sky(targets_key: str, _targets, night: str, site: str, step_min: float):
+    """(slots, SkyBrightness) of the night: the sky model alone (no table needed)."""
+    import astropy.units as u
+
+    from skyaware_sched.forecast import night_slots
+    from skyaware_sched.sky import SkyModel
+
+    slots = night_slots(night, site, step=step_min * u.min)
+    return slots, SkyModel(site).brightness(_targets, slots)
+
+
+def table_key(table) -> str:
+    return "" if table is None else f"{table.source}:{table.metadata.get('checksum', '')}"
+
+
+def plan_for(inp: Inputs, targets, targets_key, table):
+    baselines = ("greedy", "astroplan") if inp.astroplan_baseline else ("greedy",)
+    return night_plan(targets_key, targets, inp.night.isoformat(), inp.site, inp.instrument,
+                      inp.method, float(inp.budget_cm_s), float(inp.time_limit_s),
+                      float(inp.step_min), baselines, table_key(table), table)
+
+
+# ----------------------------------------------------------------------------- sidebar
+
+def default_night(site_id: str) -> date:
+    """The local date on which the current (or next) night at the site begins."""
+    from skyaware_sched.sites import load_site
+
+    now = datetime.now(load_site(site_id).tz)
+    return (now - timedelta(hours=12)).date()
+
+
+def default_semester(today: date) -> tuple[date, date]:
+    """The observing semester containing ``today``: A = Feb-Jul, B = Aug-Jan."""
+    y = today.year
+    if 2 <= today.month <= 7:
+        return date(y, 2, 1), date(y, 7, 31)
+    start_year = y if today.month >= 8 else y - 1
+    return date(start_year, 8, 1), date(start_year + 1, 1, 31)
+
+
+def sidebar() -> tuple[str, Inputs]:
+    """Draw the sidebar; return (page, Inputs)."""
+    from skyaware_sched.instruments import instrument_ids, load_instrument
+    from skyaware_sched.sites import site_ids
+
+    sb = st.sidebar
+    sb.title("skyaware-sched")
+    page = sb.radio("Page", PAGES, key="page")
+
+    sb.subheader("Targets")
+    source = sb.radio("Target list", ("Demo list", "Upload a file"), key="target_source",
+                      horizontal=True)
+    if source == "Demo list":
+        st.session_state["_targets_key"] = "demo"
+        label = "demo list (43 bright RV stars)"
+    else:
+        up = sb.file_uploader("Target file (CSV or ECSV, at most 2 MB)",
+                              type=["csv", "ecsv", "txt"], key="target_file",
+                              help="Columns: name, ra, dec, vmag, rv_kms, ... "
+                                   "(TTP and KPF-CC names accepted)")
+        label = "upload"
+        st.session_state["_targets_key"] = ""
+        st.session_state["_targets_upload"] = (None, None)
+        # AppTest cannot drive a file uploader: tests put (bytes, name) in _test_targets
+        data, name = (up.getvalue(), up.name) if up is not None else \
+            st.session_state.get("_test_targets", (None, None))
+        if data is not None:
+            if len(data) > MAX_UPLOAD_BYTES:
+                sb.error(f"{name} is {len(data) / 1e6:.1f} MB; the limit is "
+                         f"{MAX_UPLOAD_BYTES / 2**20:.0f} MB")
+            else:
+                key = hashlib.sha256(data).hexdigest()[:16]
+                st.session_state["_targets_key"] = key
+                st.session_state["_targets_upload"] = (data, name)
+                label = name
+
+    sb.subheader("Instrument and night")
+    ids = instrument_ids()
+    instrument = sb.selectbox("Instrument", ids, index=ids.index("neid-hr")
+                              if "neid-hr" in ids else 0, key="instrument")
+    inst = load_instrument(instrument)
+    sites = site_ids()
+    site_choice = sb.selectbox("Site", ["auto"] + sites, key="site",
+                               format_func=lambda s: f"{inst.site} (the instrument's)"
+                               if s == "auto" else s)
+    site = inst.site if site_choice == "auto" else site_choice
+    methods = list(inst.supported_methods)
+    method = sb.selectbox("Correction method", methods, key=f"method_{instrument}")
+    budget = sb.number_input("Contamination budget per exposure (cm/s)", min_value=0.1,
+                             max_value=10000.0, value=10.0, step=1.0, key="budget_cm_s")
+    # defaults only for a fresh session (a value set through st.session_state wins)
+    night = sb.date_input("Night beginning on (local date)", key="night",
+                          **({} if "night" in st.session_state else
+                             {"value": default_night(site)}))
+    sem = sb.date_input("Semester (date range)", key="semester",
+                        **({} if "semester" in st.session_state else
+                           {"value": default_semester(night)}))
+    if isinstance(sem, (list, tuple)) and len(sem) == 2:
+        semester = (sem[0], sem[1])
+    else:  # half-entered range
+        semester = default_semester(night)
+    with sb.expander("Solver and grid"):
+        time_limit = st.slider("CP-SAT time limit (s)", 0.5, 10.0, DEFAULT_TIME_LIMIT_S, 0.5,
+                               key="time_limit_s")
+        step = st.selectbox("Slot step (min)", [1.0, 2.0, 5.0], index=0, key="step_min")
+        astro = st.checkbox("Also run the astroplan baseline (slower)", value=False,
+                            key="astroplan_baseline")
+    return page, Inputs(targets_key=st.session_state.get("_targets_key") or "",
+                        targets_label=label, instrument=instrument, site=site, method=method,
+                        night=night, semester=semester, budget_cm_s=float(budget),
+                        time_limit_s=float(time_limit), step_min=float(step),
+                        astroplan_baseline=bool(astro))

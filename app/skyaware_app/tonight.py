@@ -1,0 +1,158 @@
+"""Tonight: the optimised queue under the contamination budget (skyaware_sched.nightly)."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import streamlit as st
+
+from skyaware_sched.errors import InputError
+
+from . import charts
+from .common import Inputs, current_targets, get_table, missing_table_message, night_sky, \
+    plan_for
+
+QUEUE_COLUMNS = {"target": "target", "start_utc": "start UTC", "end_utc": "end UTC",
+                 "exptime_s": "exp (s)", "altitude_deg": "alt (deg)", "airmass": "airmass",
+                 "moon_sep_deg": "Moon sep (deg)", "sky_solar_sb": "solar sky (mag/\"2)",
+                 "dv_kms": "dv (km/s)", "bias_cm_s": "bias (cm/s)",
+                 "sigma_cm_s": "sigma (cm/s)", "total_cm_s": "|bias|+sigma (cm/s)",
+                 "floor_cm_s": "photon floor (cm/s)", "priority": "priority"}
+
+
+def queue_frame(ex: pd.DataFrame) -> pd.DataFrame:
+    """The exposure table for display: times to the minute, velocities in cm/s."""
+    df = ex.copy()
+    for key in ("bias", "sigma", "total", "floor"):
+        df[f"{key}_cm_s"] = df[f"{key}_ms"] * 100.0
+    for key in ("start_utc", "end_utc"):
+        df[key] = df[key].astype(str).str.slice(0, 16).str.replace("T", " ")
+    return df[list(QUEUE_COLUMNS)].rename(columns=QUEUE_COLUMNS)
+
+
+def render(inp: Inputs):
+    st.header(f"Tonight: night of {inp.night.isoformat()} at {inp.site}")
+    targets, key = current_targets()
+    if targets is None:
+        return
+    table, reason = get_table(inp.instrument, inp.method)
+    if table is None:
+        st.warning(missing_table_message(inp.instrument, inp.method, reason),
+                   icon=":material/table_chart:")
+        _render_sky_only(inp, targets, key)
+        return
+    try:
+        with st.spinner("Forecasting the contamination and optimising the queue..."):
+            plan = plan_for(inp, targets, key, table)
+    except InputError as exc:
+        from .common import show_input_error
+
+        show_input_error(exc, what="plan")
+        return
+    _render_plan(inp, plan)
+
+
+def _render_plan(inp: Inputs, plan):
+    from skyaware_sched.cli._common import dumps
+    from skyaware_sched.nightly import exposure_table
+
+    ex = exposure_table(plan, plan.result)
+    info = plan.to_json_dict()
+    solver = info["solver"]
+    cp = info["baselines"]["cpsat"]
+    st.caption(f"{plan.instrument}, method **{plan.method}**, budget "
+               f"**{plan.budget_ms * 100:g} cm/s** per exposure (|bias| + sigma); "
+               f"{len(plan.forecast.targets)} targets. CP-SAT {solver['status']}, "
+               f"gap {100 * (solver['gap'] or 0):.1f}% in {solver['wall_s']:.1f} s; forecast "
+               f"{plan.forecast_s:.1f} s.")
+    c = st.columns(4)
+    c[0].metric("Exposures queued", int(cp["exposures"]))
+    c[1].metric("Priority sum", f"{cp['priority_sum']:.1f}")
+    c[2].metric("Science time (h)", f"{cp['science_h']:.2f}")
+    worst = float(np.nanmax(ex["total_ms"])) * 100 if len(ex) else 0.0
+    c[3].metric("Worst exposure (cm/s)", f"{worst:.3g}")
+
+    if len(ex):
+        st.altair_chart(charts.timeline(ex, inp.budget_cm_s), width="stretch")
+    else:
+        st.warning("No exposure fits the budget tonight: every target is unobservable or "
+                   "predicted over the budget (see the reasons below).")
+    st.altair_chart(charts.altitude(plan.forecast, ex, inp.budget_cm_s),
+                    width="stretch")
+
+    st.subheader("Queue")
+    st.dataframe(queue_frame(ex), hide_index=True, width="stretch", key="queue_table")
+    d1, d2 = st.columns(2)
+    stem = f"queue_{plan.instrument}_{plan.night}_{plan.method}"
+    d1.download_button("Download queue.csv", ex.to_csv(index=False), file_name=f"{stem}.csv",
+                       mime="text/csv", key="dl_csv")
+    d2.download_button("Download queue.json", dumps(info), file_name=f"{stem}.json",
+                       mime="application/json", key="dl_json")
+
+    un = plan.result.unscheduled
+    if len(un):
+        with st.expander(f"Not scheduled ({len(un)})"):
+            st.dataframe(un[["target", "reason"]], hide_index=True, width="stretch")
+
+    st.subheader("Compared with the baselines")
+    rows = []
+    labels = {"cpsat": "skyaware CP-SAT", "greedy": "greedy (same forecast)",
+              "astroplan": "astroplan (Moon > 30 deg, blind to contamination)"}
+    for name, b in info["baselines"].items():
+        rows.append({"scheduler": labels.get(name, name), "exposures": b["exposures"],
+                     "priority sum": round(b["priority_sum"], 2),
+                     "over budget": b["over_budget_exposures"],
+                     "science h": round(b["science_h"], 2),
+                     "night used %": round(100 * b["night_fraction_used"], 1),
+                     "wall s": round(b["wall_s"], 2)})
+    order = ["skyaware CP-SAT"]
+    st.dataframe(pd.DataFrame(rows).sort_values(
+        "scheduler", key=lambda s: s.map(lambda x: 0 if x in order else 1)),
+        hide_index=True, width="stretch")
+
+    st.subheader("Sky through the night")
+    fc = plan.forecast
+    names = np.asarray(fc.targets.names)
+    queued = list(dict.fromkeys(ex["target"])) if len(ex) else list(names[:8])
+    idx = [int(np.flatnonzero(names == n)[0]) for n in queued]
+    st.altair_chart(charts.sky(fc.starts, names[idx], np.asarray(fc.sky_solar_sb)[idx],
+                               title="Solar-type sky (moonlight + twilight + zodiacal) at the "
+                                     "queued targets"),
+                    width="stretch")
+    st.altair_chart(charts.moon_panel(fc.starts, fc.moon_alt_deg, fc.moon_illumination,
+                                      fc.sun_alt_deg), width="stretch")
+    st.caption(_moon_text(fc.starts, np.asarray(fc.moon_alt_deg),
+                          np.asarray(fc.moon_illumination)))
+    for note in plan.notes:
+        st.caption(note)
+
+
+def _moon_text(times, moon_alt, illum) -> str:
+    up = moon_alt > 0
+    frac = f"{float(np.nanmean(illum)):.0%}"
+    if not up.any():
+        return f"The Moon ({frac} illuminated) stays below the horizon all night."
+    if up.all():
+        return f"The Moon ({frac} illuminated) is up all night."
+    changes = np.flatnonzero(np.diff(up.astype(int)))
+    parts = []
+    for k in changes:
+        parts.append(("rises" if up[k + 1] else "sets") + f" at {times[k + 1].utc.isot[11:16]}"
+                     " UTC")
+    return f"The Moon ({frac} illuminated) " + ", ".join(parts) + "."
+
+
+def _render_sky_only(inp: Inputs, targets, key):
+    """Without a table: the night's geometry and sky brightness from the sky model."""
+    slots, sky = night_sky(key, targets, inp.night.isoformat(), inp.site, 5.0)
+    names = np.asarray(targets.names)
+    st.altair_chart(charts.tracks_plain(slots, names, sky.target_alt_deg, sky.moon_alt_deg),
+                    width="stretch")
+    up = np.nanmax(sky.target_alt_deg, axis=1) > 30
+    idx = np.flatnonzero(up)[:10]
+    st.altair_chart(charts.sky(slots, names[idx], sky.solar_sb[idx],
+                               title="Solar-type sky at some targets (sky model)"),
+                    width="stretch")
+    st.altair_chart(charts.moon_panel(slots, sky.moon_alt_deg, sky.moon_illumination,
+                                      sky.sun_alt_deg), width="stretch")
+    st.caption(_moon_text(slots, np.asarray(sky.moon_alt_deg),
+                          np.asarray(sky.moon_illumination)))

@@ -1,0 +1,216 @@
+"""The Streamlit planner through Streamlit's AppTest: every page renders without an
+exception, and changing a widget changes the result.
+
+The error tables are ANALYTIC test tables (tests/test_app_support.py), given to the app
+through SKYAWARE_SCHED_TABLE_DIR; the numbers checked are constraints the package must
+honour whatever its tables (the queue within the budget, errors naming row and column) or
+values read back from independent inputs (the demo list's V magnitudes).
+"""
+from __future__ import annotations
+
+import json
+from datetime import date
+
+import numpy as np
+import pytest
+
+pytest.importorskip("streamlit")
+from streamlit.testing.v1 import AppTest  # noqa: E402
+
+from test_app_support import APP, demo_csv_text, write_analytic_tables  # noqa: E402
+
+NIGHT = date(2027, 3, 16)          # waxing gibbous Moon at Kitt Peak (cli/demo.py)
+SEMESTER = (date(2027, 3, 10), date(2027, 3, 24))
+TIMEOUT = 120
+
+
+@pytest.fixture(scope="module")
+def table_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("app_tables")
+    write_analytic_tables(d)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SKYAWARE_SCHED_TABLE_DIR", str(d))
+        mp.setenv("SKYAWARE_SCHED_PACKAGED_TABLES", "0")  # the analytic tables only
+        yield d
+
+
+def make_app(page: str = "Tonight", **state) -> AppTest:
+    """The app on ``page`` for NIGHT and SEMESTER, after its first run."""
+    at = AppTest.from_file(str(APP), default_timeout=TIMEOUT)
+    at.session_state["night"] = NIGHT
+    at.session_state["semester"] = SEMESTER
+    at.session_state["page"] = page
+    for k, v in state.items():
+        at.session_state[k] = v
+    at.run()
+    assert not at.exception, at.exception
+    return at
+
+
+def metrics(at) -> dict:
+    return {m.label: m.value for m in at.metric}
+
+
+def frame_with(at, column):
+    """The first dataframe shown that has ``column``."""
+    for d in at.dataframe:
+        if column in d.value.columns:
+            return d.value
+    raise AssertionError(f"no dataframe with column {column!r}")
+
+
+def queue(at):
+    return frame_with(at, "|bias|+sigma (cm/s)")
+
+
+def test_tonight_queue_within_budget_and_replan(table_dir):
+    at = make_app()
+    q10 = queue(at)
+    m10 = metrics(at)
+    assert int(m10["Exposures queued"]) == len(q10) > 5
+    # the queue honours the 10 cm/s budget, per exposure
+    assert (q10["|bias|+sigma (cm/s)"] <= 10.0 + 1e-9).all()
+    from skyaware_sched.targets import demo_targets
+
+    assert set(q10["target"]) <= set(demo_targets().names)
+    # a tighter budget re-plans: fewer exposures, all within the new budget
+    at.sidebar.number_input(key="budget_cm_s").set_value(0.3).run()
+    assert not at.exception
+    q03 = queue(at)
+    assert (q03["|bias|+sigma (cm/s)"] <= 0.3 + 1e-9).all()
+    assert len(q03) < len(q10)
+    # downloads carry the same queue
+    names = [b.proto.label for b in at.get("download_button")]
+    assert any("queue.csv" in n for n in names) and any("queue.json" in n for n in names)
+    # the timeline, the altitude, the sky and the Moon charts
+    assert len(at.get("vega_lite_chart")) >= 4
+
+
+def test_tonight_method_changes_the_queue(table_dir):
+    at = make_app()
+    at.sidebar.number_input(key="budget_cm_s").set_value(0.3).run()
+    q_none = queue(at)
+    at.sidebar.selectbox(key="method_neid-hr").set_value("ccf_subtraction").run()
+    assert not at.exception
+    q = queue(at)
+    assert (q["|bias|+sigma (cm/s)"] <= 0.3 + 1e-9).all()
+    # the corrected test table keeps a tenth of the bias and doubles the sky-photon
+    # variance: where both queues hold the same exposure, |bias| shrinks and sigma grows
+    both = q_none.merge(q, on=["target", "start UTC"], suffixes=("_none", "_ccf"))
+    assert len(both) > 0
+    assert (both["bias (cm/s)_ccf"].abs() <= both["bias (cm/s)_none"].abs()).all()
+    assert (both["sigma (cm/s)_ccf"] > both["sigma (cm/s)_none"]).all()
+    assert "ccf_subtraction" in " ".join(c.value for c in at.caption)
+
+
+def test_upload_errors_show_row_and_column(table_dir):
+    lines = demo_csv_text(3).splitlines()
+    body = [i for i, ln in enumerate(lines) if not ln.startswith("#")]
+    header = lines[body[0]].split(",")
+    row2 = lines[body[2]].split(",")
+    row2[header.index("dec")] = "95.0"
+    lines[body[2]] = ",".join(row2)
+    bad = ("\n".join(lines) + "\n").encode()
+    at = make_app(_test_targets=(bad, "my_targets.csv"))
+    at.sidebar.radio(key="target_source").set_value("Upload a file").run()
+    assert not at.exception
+    errors = " ".join(e.value for e in at.error)
+    assert "my_targets.csv" in errors and "row **2**" in errors and "dec" in errors
+    assert not at.get("vega_lite_chart")
+
+
+def test_upload_size_limit_and_good_upload(table_dir):
+    at = make_app(_test_targets=(b"name,ra,dec\n" + b"x" * (3 * 2**20), "big.csv"))
+    at.sidebar.radio(key="target_source").set_value("Upload a file").run()
+    assert any("limit is 2 MB" in e.value for e in at.sidebar.error)
+    good = demo_csv_text(12).encode()
+    at.session_state["_test_targets"] = (good, "twelve.csv")
+    at.run()
+    assert not at.exception and not at.error
+    q = queue(at)
+    demo_names = [ln.split(",")[0] for ln in demo_csv_text(12).splitlines()
+                  if ln and not ln.startswith("#")][1:]
+    assert set(q["target"]) <= set(demo_names) and len(q) > 0
+
+
+def test_missing_table_is_explained(table_dir):
+    at = make_app()
+    at.sidebar.selectbox(key="instrument").set_value("harps").run()
+    assert not at.exception
+    warn = " ".join(w.value for w in at.warning)
+    assert "No contamination-error table" in warn and "harps" in warn
+    # the sky model still shows the night (altitudes, sky, Moon)
+    assert len(at.get("vega_lite_chart")) >= 3
+
+
+def test_target_explorer(table_dir):
+    at = make_app("Target explorer")
+    from skyaware_sched.targets import demo_targets
+
+    demo = demo_targets()
+    first = at.caption[0].value
+    assert f"V = {demo.vmag[0]:.2f}" in first
+    n_charts = len(at.get("vega_lite_chart"))
+    assert n_charts >= 5  # tonight (2), semester (2), dv, error vs dv (2)
+    name = "bet Vir"
+    at.selectbox(key="explorer_target").set_value(name).run()
+    assert not at.exception
+    assert f"V = {demo.vmag[demo.index_of(name)]:.2f}" in at.caption[0].value
+    assert at.caption[0].value != first
+
+
+def test_tables_page(table_dir):
+    at = make_app("Tables")
+    charts_all = len(at.get("vega_lite_chart"))
+    assert charts_all >= 3 + 3  # a heatmap per method, then the curves
+    at.multiselect(key="tables_methods").set_value(["none"]).run()
+    assert not at.exception
+    assert len(at.get("vega_lite_chart")) == charts_all - 2
+    specs = [json.loads(c.proto.spec) for c in at.get("vega_lite_chart")]
+    at.slider(key="tables_vmag").set_value(4.0).run()
+    specs2 = [json.loads(c.proto.spec) for c in at.get("vega_lite_chart")]
+    assert [s.get("title") for s in specs] != [s.get("title") for s in specs2]
+
+
+EPOCHS = """target,time,exptime_s,rv_ms,rv_err_ms
+bet Vir,2027-03-17T06:00:00,600,1.0,0.3
+bet Vir,2027-03-20T06:30:00,600,0.5,0.3
+bet Vir,2027-03-23T07:00:00,600,-0.2,0.3
+61 UMa,2027-03-19T05:00:00,600,0.1,0.5
+"""
+
+
+def test_audit_page(table_dir):
+    at = make_app("Audit", _test_epochs=(EPOCHS.encode(), "epochs.csv"))
+    m = metrics(at)
+    assert int(m["Epochs"]) == 4
+    assert int(m["Safe"]) + int(m["At risk"]) + int(m["Over budget"]) == 4
+    assert len(at.get("vega_lite_chart")) >= 2
+    # a budget far below every epoch's contamination flags all of them
+    at.sidebar.number_input(key="budget_cm_s").set_value(0.1).run()
+    m2 = metrics(at)
+    assert m2 != m and int(m2["Safe"]) == 0
+    # a bad file: the error names the file, row and column
+    bad = EPOCHS.replace("2027-03-20T06:30:00", "not-a-time")
+    at.session_state["_test_epochs"] = (bad.encode(), "epochs.csv")
+    at.run()
+    assert not at.exception
+    err = " ".join(e.value for e in at.error)
+    assert "epochs.csv" in err and "row **2**" in err and "time" in err
+
+
+def test_feasibility_page(table_dir):
+    at = make_app("Feasibility", feasibility_step=60.0, target_source="Upload a file",
+                  _test_targets=(demo_csv_text(12).encode(), "twelve.csv"))
+    try:
+        import skyaware_sched.feasibility  # noqa: F401
+    except ImportError:
+        assert any("not available in this version" in w.value for w in at.warning)
+        return
+    m = metrics(at)
+    assert sum(int(m[k]) for k in ("Feasible", "At risk", "Infeasible")) <= 12
+    df = frame_with(at, "target")
+    assert len(df) == 12
+    at.sidebar.number_input(key="budget_cm_s").set_value(0.2).run()
+    assert not at.exception
+    assert metrics(at)["Hours under budget"] != m["Hours under budget"]
