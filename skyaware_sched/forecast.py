@@ -319,6 +319,99 @@ def _on_grid(value, sg: "_SampleGrid", n_t: int) -> np.ndarray:
     return np.broadcast_to(arr, (n_t, sg.n_grid))
 
 
+#: per-time geometry of recent grids: (key, sorted days, order, SunMoon, velocity._Geometry)
+_TIME_CACHE: list = []
+_TIME_CACHE_SIZE = 4
+_TIME_MATCH_DAYS = 1e-8  # ~1 ms: grid times equal to this are the same time
+
+
+def _time_geometry(grid: Time, site):
+    """(SunMoon, velocity._Geometry) on ``grid``, computed once per time and reused.
+
+    The Sun, Moon and observer states depend on the time and site only. They are kept for
+    the last few grids, and a grid whose times are all in a kept one (another chunk of
+    targets, another correction method, a sub-range of the same nights) takes the subset
+    instead of recomputing: that is what makes a semester of nights in chunks affordable.
+    """
+    from astropy.coordinates import solar_system_ephemeris
+
+    from .ephemeris import SunMoon
+
+    loc = site.location
+    key = (tuple(np.round(u.Quantity([loc.x, loc.y, loc.z]).to_value(u.m), 3)),
+           str(solar_system_ephemeris.get()))
+    jd1 = np.asarray(grid.utc.jd1, dtype=float)
+    jd2 = np.asarray(grid.utc.jd2, dtype=float)
+    for entry in list(_TIME_CACHE):
+        ekey, ref, days, order, sm, geo = entry
+        if ekey != key or len(grid) > len(days):
+            continue
+        rel = (jd1 - ref) + jd2
+        pos = np.clip(np.searchsorted(days, rel), 1, len(days) - 1)
+        left, right = days[pos - 1], days[pos]
+        pick = np.where(np.abs(rel - left) <= np.abs(right - rel), pos - 1, pos)
+        if np.all(np.abs(days[pick] - rel) <= _TIME_MATCH_DAYS):
+            idx = order[pick]
+            return sm.subset(idx), _geometry_subset(geo, idx)
+    sm = SunMoon(grid, loc)
+    geo = _vel_geometry(grid, loc)
+    ref = float(jd1[0]) if len(jd1) else 0.0
+    rel = (jd1 - ref) + jd2
+    order = np.argsort(rel, kind="stable")
+    _TIME_CACHE.insert(0, (key, ref, rel[order], order, sm, geo))
+    del _TIME_CACHE[_TIME_CACHE_SIZE:]
+    return sm, geo
+
+
+def _vel_geometry(grid: Time, loc):
+    """velocity._Geometry with the Moon and TDB times evaluated up front (cacheable)."""
+    from . import velocity as vel
+
+    geo = vel._Geometry(grid, loc)
+    geo.moon  # noqa: B018 - computed now, shared by every subset
+    geo.times = grid.tdb
+    return geo
+
+
+def _geometry_subset(geo, idx):
+    """The same velocity._Geometry at ``times[idx]``, no recomputation."""
+    out = object.__new__(type(geo))
+    n = len(geo.times)
+    for name, value in geo.__dict__.items():
+        if isinstance(value, np.ndarray) and value.ndim == 2 and value.shape[1] == n:
+            value = value[:, idx]
+        elif name == "_moon" and value is not None:
+            value = (value[0][:, idx], value[1][:, idx])
+        elif name == "times":
+            value = value[idx]
+        setattr(out, name, value)
+    return out
+
+
+def _lookup(table, needed, vmag, sky_sb, dv_kms, exptime_s, nonsolar_sb=None):
+    """``table.lookup`` on full (n_t, n_grid) arrays, or only where ``needed`` (zeros else)."""
+    if needed is None:
+        return table.lookup(vmag, sky_sb, dv_kms, exptime_s, nonsolar_sb=nonsolar_sb)
+    shape = needed.shape
+    pick = [np.broadcast_to(a, shape)[needed] for a in (vmag, sky_sb, dv_kms, exptime_s)]
+    ns = None if nonsolar_sb is None else np.broadcast_to(nonsolar_sb, shape)[needed]
+    res = table.lookup(*pick, nonsolar_sb=ns)
+    full = {}
+    for key in ("bias_ms", "sigma_ms", "floor_ms", "flags"):
+        arr = np.zeros(shape, dtype=np.asarray(getattr(res, key)).dtype)
+        arr[needed] = getattr(res, key)
+        full[key] = arr
+    return _Looked(**full)
+
+
+@dataclass
+class _Looked:
+    bias_ms: np.ndarray
+    sigma_ms: np.ndarray
+    floor_ms: np.ndarray
+    flags: np.ndarray
+
+
 def _as_segments(starts) -> list[Time]:
     """Block starts as a list of uniform, increasing Time runs (InputError otherwise)."""
     from .ephemeris import as_time_array
@@ -365,14 +458,37 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     sample_step_s : grid step (s) used to integrate a block that has no neighbours (a
         single-start segment); a uniform grid integrates on its own step
     """
+    return _forecast_methods(targets, starts, site, instrument=instrument,
+                             tables={method: table}, budget=budget, exptime_s=exptime_s,
+                             exposures_per_visit=exposures_per_visit, limits=limits,
+                             conditions=conditions, catalogue_zero_point=catalogue_zero_point,
+                             budget_applies_to=budget_applies_to,
+                             sample_step_s=sample_step_s)[method]
+
+
+def _forecast_methods(targets, starts, site=None, *, instrument: str, tables: dict, budget,
+                      exptime_s=None, exposures_per_visit=1, limits=None, conditions=None,
+                      catalogue_zero_point: str = "absolute",
+                      budget_applies_to: str = "exposure", sample_step_s: float = 60.0,
+                      only_observable: bool = False) -> dict:
+    """:func:`forecast_exposures` for several correction methods in one pass.
+
+    ``tables`` maps each method to its ErrorTable (None: the packaged one). Geometry, sky,
+    velocities and observability are computed once and only the table lookups run per
+    method (what a semester of several methods needs). ``only_observable``: look the tables
+    up only on the grid points inside the blocks of observable slots, and report NaN
+    contamination (and not under budget) elsewhere. Returns {method: Forecast}.
+    """
     from . import velocity as vel
     from .instruments import load_instrument
     from .tables import load_table
 
     inst = load_instrument(instrument)
-    if method not in inst.supported_methods:
-        raise InputError(f"instrument {inst.id} does not support method {method!r} "
-                         f"(supported: {', '.join(inst.supported_methods)})", field="method")
+    for method in tables:
+        if method not in inst.supported_methods:
+            raise InputError(f"instrument {inst.id} does not support method {method!r} "
+                             f"(supported: {', '.join(inst.supported_methods)})",
+                             field="method")
     site = load_site(site if site is not None else inst.site)
     limits = limits or ObservingLimits()
     conditions = conditions or Conditions()
@@ -382,7 +498,7 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     budget_ms = float(u.Quantity(budget, u.m / u.s).value)
     if not budget_ms > 0:
         raise InputError(f"budget must be > 0, got {budget_ms} m/s", field="budget")
-    table = table if table is not None else load_table(inst.id, method)
+    tables = {m: (t if t is not None else load_table(inst.id, m)) for m, t in tables.items()}
 
     segments = _as_segments(starts)
     n_t = len(targets)
@@ -399,25 +515,30 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
         raise InputError("exposures per visit must be >= 1", field="exposures_per_visit")
     block_s = texp * nexp
     n_slots = sum(len(seg) for seg in segments)
-    forecast = Forecast(targets=targets, starts=Time([], format="jd", scale="utc"),
+
+    def new_forecast(method):
+        return Forecast(targets=targets, starts=Time([], format="jd", scale="utc"),
                         instrument=inst.id, method=method, site_id=site.id,
                         budget_ms=budget_ms, exptime_s=texp, exposures_per_visit=nexp,
                         block_s=block_s)
+
     if n_t == 0 or n_slots == 0:
-        if segments:
-            forecast.starts = _SampleGrid(segments, np.array([60.0]), sample_step_s).starts
-        forecast.arrays = {k: np.full((n_t, n_slots), np.nan) for k in _FLOAT_ARRAYS}
-        forecast.arrays.update({k: np.zeros((n_t, n_slots), bool) for k in _BOOL_ARRAYS})
-        forecast.per_time = {k: np.full(n_slots, np.nan) for k in _PER_TIME}
-        return forecast
+        out = {}
+        for method in tables:
+            forecast = out[method] = new_forecast(method)
+            if segments:
+                forecast.starts = _SampleGrid(segments, np.array([60.0]), sample_step_s).starts
+            forecast.arrays = {k: np.full((n_t, n_slots), np.nan) for k in _FLOAT_ARRAYS}
+            forecast.arrays.update({k: np.zeros((n_t, n_slots), bool) for k in _BOOL_ARRAYS})
+            forecast.per_time = {k: np.full(n_slots, np.nan) for k in _PER_TIME}
+        return out
     sg = _SampleGrid(segments, block_s, sample_step_s)
-    forecast.starts = sg.starts
     n_grid = sg.n_grid
     grid = sg.times
 
     # geometry and sky, once on the grid ------------------------------------------------
     model = SkyModel(site)
-    sunmoon = model.sun_moon(grid)
+    sunmoon, geometry = _time_geometry(grid, site)
     sky = model.brightness(targets, sunmoon=sunmoon)
     comp_nl = {c: np.array(sky.components_nl[c], dtype=float) for c in sky.components_nl}
     solar_names = [c for c in SOLAR_COMPONENTS if c in comp_nl]
@@ -440,21 +561,21 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
                 comp_nl[c] = comp_nl[c] + orphan * (who[None, :] == c)
 
     # velocities ------------------------------------------------------------------------
+    # the numpy Wright & Eastman eq. 28 path (velocity._Geometry.zb, < 1 cm/s from the
+    # astropy path) on the per-time states computed once (velocity.dv_by_source does the same)
     shifts = vel.solar_shifts_for(catalogue_zero_point)
-    v_star = vel.star_observed_velocity(targets, grid, site.location).to_value(u.km / u.s)
+    stars = vel._Stars(targets)
+    v_star = vel._topocentric_from_zb(stars.rv_kms, geometry.zb(stars))
+    shift_kms = vel.solar_line_shift_ms(shifts) / 1000.0
     v_c = {}
     for c in solar_names:
-        src = SOLAR_COMPONENTS[c]
-        kwargs = {"targets": targets} if src == "zodiacal" else {}
-        v = vel.contaminant_velocity(grid, site.location, src, shifts, **kwargs)
-        v = v.to_value(u.km / u.s)
+        v = geometry.contaminant_kms(SOLAR_COMPONENTS[c], stars) + shift_kms
         v_c[c] = np.broadcast_to(v if v.ndim == 2 else v[None, :], (n_t, n_grid))
     rv_known = np.asarray(getattr(targets, "rv_known", np.isfinite(v_star[:, 0])), bool)
     rv_err = np.asarray(getattr(targets, "rv_err_kms", np.full(n_t, np.nan)), float)
     rv_err = np.where(np.isfinite(rv_err), rv_err, vel.DEFAULT_RV_ERR_KMS)
 
     # effective V -----------------------------------------------------------------------
-    airmass_ref, seeing_ref = reference_conditions(table, inst)
     seeing0 = _on_grid(conditions.seeing_arcsec if conditions.seeing_arcsec is not None
                        else site.seeing_arcsec, sg, n_t)
     airmass = np.array(sky.airmass, dtype=float)
@@ -463,10 +584,6 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     # injection there is not needed (clipping keeps the injection grid small)
     seeing = seeing0 * np.minimum(airmass_c, 3.0) ** 0.6
     inj = _injection_array(inst.id, seeing.ravel()).reshape(seeing.shape)
-    inj_ref = _injection(inst.id, round(seeing_ref * airmass_ref ** 0.6, 2))
-    vmag = np.asarray(targets.vmag, dtype=float)[:, None]
-    v_eff = (vmag + site.extinction_v * (airmass_c - airmass_ref)
-             - 2.5 * np.log10(inj / inj_ref) - 2.5 * np.log10(conditions.transparency))
 
     # table lookups on the grid ---------------------------------------------------------
     comp_sb = {c: nl_to_sb(comp_nl[c]) for c in solar_names}
@@ -475,28 +592,6 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     nonsolar_sb = nl_to_sb(np.maximum(nonsolar_nl, 1e-30))
     brightest = np.argmax(np.stack([comp_nl[c] for c in solar_names]), axis=0)
     dv_nominal = {c: v_c[c] - v_star for c in solar_names}
-
-    def lookups(offset_kms):
-        """Per-grid-point bias and variance for a star RV offset (km/s, (n_t, 1) or scalar)."""
-        bias = np.zeros((n_t, n_grid))
-        unsafe = np.zeros((n_t, n_grid), bool)
-        for c in solar_names:
-            present = comp_sb[c] < _ABSENT_SB
-            if not present.any():
-                continue
-            dv = np.where(np.isfinite(dv_nominal[c]), dv_nominal[c], 0.0) - offset_kms
-            res = table.lookup(v_eff, np.where(present, comp_sb[c], 25.0), dv,
-                               texp[:, None])
-            bias += np.where(present, res.bias_ms, 0.0)
-            unsafe |= present & ((res.flags & 32) > 0)
-        dv_b = np.choose(brightest, [np.where(np.isfinite(dv_nominal[c]), dv_nominal[c], 0.0)
-                                     for c in solar_names]) - offset_kms
-        any_solar = solar_sb < _ABSENT_SB
-        res = table.lookup(v_eff, np.where(any_solar, solar_sb, _ABSENT_SB), dv_b,
-                           texp[:, None], nonsolar_sb=nonsolar_sb)
-        var = np.asarray(res.sigma_ms, float) ** 2
-        unsafe |= any_solar & ((res.flags & 32) > 0)
-        return bias, var, unsafe, np.asarray(res.floor_ms, float)
 
     # RV offsets searched for the worst case: known RV -> {-err, 0, +err}; unknown RV ->
     # the star's velocity anywhere within +/- UNKNOWN_RV_SPAN_KMS of the brightest
@@ -507,23 +602,6 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
         offsets += [np.where(rv_known, 0.0, d)[:, None] for d in span]
         for c in solar_names:  # unknown RV: put the star on the contaminant's velocity
             dv_nominal[c] = np.where(rv_known[:, None], dv_nominal[c], v_c[c] - v_c[solar_names[0]])
-
-    best = None
-    for off in offsets:
-        off = np.where(np.isfinite(off), off, 0.0)
-        bias_g, var_g, unsafe_g, floor_g = lookups(off)
-        bias = sg.mean(bias_g)
-        sigma = np.sqrt(np.maximum(sg.mean(var_g), 0.0))
-        total = np.abs(bias) + sigma
-        if best is None:
-            best = {"bias_ms": bias, "sigma_ms": sigma, "total_ms": total,
-                    "unsafe": sg.mean(unsafe_g.astype(float)) > 0,
-                    "floor_ms": np.sqrt(sg.mean(floor_g ** 2))}
-            continue
-        worse = total > best["total_ms"]
-        for key, val in (("bias_ms", bias), ("sigma_ms", sigma), ("total_ms", total)):
-            best[key] = np.where(worse, val, best[key])
-        best["unsafe"] |= sg.mean(unsafe_g.astype(float)) > 0
 
     # observability over the block ------------------------------------------------------
     alt = np.asarray(sky.target_alt_deg, dtype=float)
@@ -544,34 +622,104 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
         observable &= (sg.at_start(airmass) <= limits.max_airmass) & \
             (sg.at_end(airmass) <= limits.max_airmass)
 
-    visit_total = np.abs(best["bias_ms"]) + best["sigma_ms"] / np.sqrt(nexp)[:, None]
-    judged = best["total_ms"] if budget_applies_to == "exposure" else visit_total
-    under = (judged <= budget_ms) & ~best["unsafe"] & np.isfinite(judged)
+    if only_observable:  # grid points inside a block of an observable slot
+        mark = np.zeros((n_t, n_grid + 1))
+        np.add.at(mark, (np.broadcast_to(sg.rows, observable.shape)[observable],
+                         np.broadcast_to(sg.g0[None, :], observable.shape)[observable]), 1.0)
+        np.add.at(mark, (np.broadcast_to(sg.rows, observable.shape)[observable],
+                         sg.end[observable]), -1.0)
+        needed = np.cumsum(mark, axis=1)[:, :n_grid] > 0.5
+    else:
+        needed = None
+
+    texp_g = np.broadcast_to(texp[:, None], (n_t, n_grid))
 
     def block_mean_sb(nl):
         return nl_to_sb(sg.mean(nl))
 
-    arrays = {
+    common = {  # the arrays that do not depend on the table
         "altitude_deg": alt_start, "altitude_end_deg": alt_end, "airmass": sg.at_mid(airmass),
         "azimuth_deg": sg.at_start(np.asarray(sky.target_az_deg, dtype=float)),
-        "moon_sep_deg": sg.at_start(moon_sep), "vmag_eff": sg.at_mid(v_eff),
+        "moon_sep_deg": sg.at_start(moon_sep),
         "sky_total_sb": block_mean_sb(solar_nl + nonsolar_nl),
         "sky_solar_sb": block_mean_sb(solar_nl),
     }
     for c in solar_names:
-        arrays[f"sky_{c}_sb"] = block_mean_sb(comp_nl[c])
-        arrays[f"dv_{c}_kms"] = np.where(rv_known[:, None], sg.at_mid(dv_nominal[c]), np.nan)
-    dv_b = np.choose(sg.at_mid(brightest), [arrays[f"dv_{c}_kms"] for c in solar_names])
-    arrays["dv_kms"] = np.where(sg.at_mid(solar_nl) > sb_to_nl(_ABSENT_SB), dv_b, np.nan)
-    arrays.update(best)
-    arrays["visit_total_ms"] = visit_total
-    arrays["observable"] = observable
-    arrays["under_budget"] = under
-    arrays["feasible"] = observable & under
-    forecast.arrays = arrays
-    forecast.per_time = {
-        "sun_alt_deg": sg.at_start(sun_alt),
-        "moon_alt_deg": sg.at_start(moon_alt),
-        "moon_illumination": sg.at_start(np.asarray(sunmoon.moon_illumination, dtype=float)),
-    }
-    return forecast
+        common[f"sky_{c}_sb"] = block_mean_sb(comp_nl[c])
+        common[f"dv_{c}_kms"] = np.where(rv_known[:, None], sg.at_mid(dv_nominal[c]), np.nan)
+    dv_b = np.choose(sg.at_mid(brightest), [common[f"dv_{c}_kms"] for c in solar_names])
+    common["dv_kms"] = np.where(sg.at_mid(solar_nl) > sb_to_nl(_ABSENT_SB), dv_b, np.nan)
+
+    out = {}
+    for method, table in tables.items():
+        airmass_ref, seeing_ref = reference_conditions(table, inst)
+        inj_ref = _injection(inst.id, round(seeing_ref * airmass_ref ** 0.6, 2))
+        vmag = np.asarray(targets.vmag, dtype=float)[:, None]
+        v_eff = (vmag + site.extinction_v * (airmass_c - airmass_ref)
+                 - 2.5 * np.log10(inj / inj_ref) - 2.5 * np.log10(conditions.transparency))
+
+        def lookups(offset_kms):
+            """Per-grid-point bias and variance for a star RV offset (km/s, (n_t, 1))."""
+            bias = np.zeros((n_t, n_grid))
+            unsafe = np.zeros((n_t, n_grid), bool)
+            for c in solar_names:
+                present = comp_sb[c] < _ABSENT_SB
+                if not present.any():
+                    continue
+                dv = np.where(np.isfinite(dv_nominal[c]), dv_nominal[c], 0.0) - offset_kms
+                res = _lookup(table, needed, v_eff, np.where(present, comp_sb[c], 25.0), dv,
+                              texp_g)
+                bias += np.where(present, res.bias_ms, 0.0)
+                unsafe |= present & ((res.flags & 32) > 0)
+            dv_b = np.choose(brightest, [np.where(np.isfinite(dv_nominal[c]),
+                                                  dv_nominal[c], 0.0)
+                                         for c in solar_names]) - offset_kms
+            any_solar = solar_sb < _ABSENT_SB
+            res = _lookup(table, needed, v_eff, np.where(any_solar, solar_sb, _ABSENT_SB),
+                          dv_b, texp_g, nonsolar_sb=nonsolar_sb)
+            var = np.asarray(res.sigma_ms, float) ** 2
+            unsafe |= any_solar & ((res.flags & 32) > 0)
+            return bias, var, unsafe, np.asarray(res.floor_ms, float)
+
+        best = None
+        for off in offsets:
+            off = np.where(np.isfinite(off), off, 0.0)
+            bias_g, var_g, unsafe_g, floor_g = lookups(off)
+            bias = sg.mean(bias_g)
+            sigma = np.sqrt(np.maximum(sg.mean(var_g), 0.0))
+            total = np.abs(bias) + sigma
+            if best is None:
+                best = {"bias_ms": bias, "sigma_ms": sigma, "total_ms": total,
+                        "unsafe": sg.mean(unsafe_g.astype(float)) > 0,
+                        "floor_ms": np.sqrt(sg.mean(floor_g ** 2))}
+                continue
+            worse = total > best["total_ms"]
+            for key, val in (("bias_ms", bias), ("sigma_ms", sigma), ("total_ms", total)):
+                best[key] = np.where(worse, val, best[key])
+            best["unsafe"] |= sg.mean(unsafe_g.astype(float)) > 0
+
+        visit_total = np.abs(best["bias_ms"]) + best["sigma_ms"] / np.sqrt(nexp)[:, None]
+        judged = best["total_ms"] if budget_applies_to == "exposure" else visit_total
+        under = (judged <= budget_ms) & ~best["unsafe"] & np.isfinite(judged)
+
+        if only_observable:
+            under &= observable
+        arrays = dict(common)
+        arrays["vmag_eff"] = sg.at_mid(v_eff)
+        arrays.update(best)
+        arrays["visit_total_ms"] = visit_total
+        arrays["observable"] = observable
+        arrays["under_budget"] = under
+        arrays["feasible"] = observable & under
+        if only_observable:
+            for key in ("bias_ms", "sigma_ms", "total_ms", "floor_ms", "visit_total_ms"):
+                arrays[key] = np.where(observable, arrays[key], np.nan)
+        forecast = out[method] = new_forecast(method)
+        forecast.starts = sg.starts
+        forecast.arrays = arrays
+        forecast.per_time = {
+            "sun_alt_deg": sg.at_start(sun_alt),
+            "moon_alt_deg": sg.at_start(moon_alt),
+            "moon_illumination": sg.at_start(np.asarray(sunmoon.moon_illumination, dtype=float)),
+        }
+    return out
