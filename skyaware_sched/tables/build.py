@@ -401,7 +401,7 @@ def build_tables(config: BuildConfig, out_dir, *, instruments=None, methods=None
     from pathlib import Path
 
     from ..instruments import instrument_ids, load_instrument
-    from .format import canonical_json, write_table_file
+    from .format import write_table_file
     from .lookup import table_filename
 
     out_dir = Path(out_dir)
@@ -427,15 +427,23 @@ def build_tables(config: BuildConfig, out_dir, *, instruments=None, methods=None
         log(f"{inst.id}: {len(tables)} table(s) simulated in {dt:.1f} s")
         for d in done[-len(tables):]:
             d["instrument_seconds"] = round(dt, 1)
-    index_path = out_dir / "index.json"
-    index = {}
-    if index_path.exists():
-        import json
-        index = {(e["instrument"], e["method"]): e
-                 for e in json.loads(index_path.read_text()).get("tables", [])}
-    for d in done:
-        index[(d["instrument"], d["method"])] = {k: d[k] for k in
-                                                 ("instrument", "method", "file", "checksum")}
-    text = canonical_json({"tables": [index[k] for k in sorted(index)]}).decode()
-    index_path.write_text(text + "\n")
+        write_index(out_dir)
     return done
+
+
+def write_index(out_dir) -> list[dict]:
+    """(Re)write ``index.json``: every table file in ``out_dir`` with its checksum (each file
+    is read and verified)."""
+    from pathlib import Path
+
+    from .format import canonical_json, read_table_file
+
+    out_dir = Path(out_dir)
+    entries = []
+    for path in sorted(out_dir.glob("*__*.npz")):
+        _, meta = read_table_file(path)
+        entries.append({"instrument": meta["instrument"], "method": meta["method"],
+                        "file": path.name, "checksum": meta["checksum"]})
+    entries.sort(key=lambda e: (e["instrument"], e["method"]))
+    (out_dir / "index.json").write_text(canonical_json({"tables": entries}).decode() + "\n")
+    return entries

@@ -2,7 +2,8 @@
 
 Each panel: star V (x) against solar-type sky brightness (y), colour = max over dv of
 |bias| + sigma in m/s (log scale), contours at 1 cm/s, 10 cm/s (the default budget), 1 m/s
-and 10 m/s. The last panel is the star's own noise floor (photon + read noise), which does
+and 10 m/s; the dashed line is sky = star V (below it lookups are flagged UNSAFE; blank
+cells: the simulator failed there). The last panel is the star's own noise floor (photon + read noise), which does
 not depend on the sky.
 """
 from __future__ import annotations
@@ -46,6 +47,9 @@ def plot_instrument(tables, path, *, title: str | None = None, vmin=1e-3, vmax=1
         cs = ax.contour(vmag, sky, total.T, levels=LEVELS_MS, colors="w", linewidths=0.8)
         ax.clabel(cs, fmt=lambda x: f"{x * 100:g} cm/s" if x < 1 else f"{x:g} m/s",
                   fontsize=7)
+        # below this line the sky outshines the star: lookups are flagged UNSAFE
+        ax.plot(vmag, vmag, "--", color="0.7", lw=0.8)
+        ax.set_ylim(sky[0], sky[-1])
         ax.set_title(f"{table.method}\nmax over dv of |bias| + sigma", fontsize=9)
         ax.set_xlabel("star V (mag)")
     ax = axes[-1]
