@@ -260,23 +260,29 @@ class _SampleGrid:
     """
 
     def __init__(self, segments: list[Time], block_s: np.ndarray, sample_step_s: float):
-        starts, g0, w, grids, slot_of_grid = [], [], [], [], []
+        starts1, starts2, g0, w, grid1, grid2, slot_of_grid = [], [], [], [], [], [], []
         offset = n_slots = 0
         for seg in segments:
-            step = float((seg[1] - seg[0]).to_value(u.s)) if len(seg) > 1 else sample_step_s
+            # plain (jd1, jd2) arithmetic: Time arithmetic per night is the slow part here
+            s1 = np.asarray(seg.utc.jd1, dtype=float).reshape(-1)
+            s2 = np.asarray(seg.utc.jd2, dtype=float).reshape(-1)
+            step_d = ((s1[1] - s1[0]) + (s2[1] - s2[0])) if len(seg) > 1 else \
+                sample_step_s / 86400.0
+            step = step_d * 86400.0
             win = np.maximum(1, np.round(block_s / step).astype(int))  # (n_t,)
             n_grid = len(seg) + int(win.max())
-            grids.append(seg[0] + np.arange(n_grid) * step * u.s)
+            grid1.append(np.full(n_grid, s1[0]))
+            grid2.append(s2[0] + np.arange(n_grid) * step_d)
             g0.append(offset + np.arange(len(seg)))
             w.append(np.repeat(win[:, None], len(seg), axis=1))
             slot_of_grid.append(n_slots + np.minimum(np.arange(n_grid), len(seg) - 1))
-            starts.append(seg)
+            starts1.append(s1)
+            starts2.append(s2)
             offset += n_grid
             n_slots += len(seg)
-        self.times = Time(np.concatenate([g.jd for g in grids]), format="jd", scale="utc") \
-            if len(grids) > 1 else grids[0]
-        self.starts = Time(np.concatenate([t.jd for t in starts]), format="jd", scale="utc") \
-            if len(starts) > 1 else starts[0]
+        self.times = Time(np.concatenate(grid1), np.concatenate(grid2), format="jd", scale="utc")
+        self.starts = Time(np.concatenate(starts1), np.concatenate(starts2), format="jd",
+                           scale="utc")
         self.g0 = np.concatenate(g0)
         self.w = np.concatenate(w, axis=1)
         self.slot_of_grid = np.concatenate(slot_of_grid)
