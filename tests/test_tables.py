@@ -268,3 +268,13 @@ def test_packaged_table_missing_is_input_error():
     from skyaware_sched.errors import InputError
     with pytest.raises(InputError, match="no packaged error table"):
         load_table("no-such-instrument", "none")
+
+
+def test_unknown_interpolation_mode_is_refused(tmp_path):
+    arrays, meta = make_analytic(vmag=np.arange(4, 10.01, 2.0), sky=np.arange(16, 22.01, 2.0))
+    meta = dict(meta)
+    meta["fields"] = [dict(f, interpolation="cubic-ish") if f["name"] != "bias_norm" else f
+                      for f in meta["fields"]]
+    write_table_file(tmp_path / "t.npz", arrays, meta)
+    with pytest.raises(TableError, match="unknown interpolation"):
+        ErrorTable.from_file(tmp_path / "t.npz")

@@ -4,8 +4,9 @@
 
 Queries every table half-way between its nodes (V and sky +0.25 mag on the 0.5-mag grid,
 dv between dv nodes) and compares with ``simulate_grid`` at the same points (same engine and
-reference conditions). Errors: |bias| error relative to the worst case over dv of |bias| +
-sigma at that (V, sky); sigma and floor relative errors. By regime of sky - V (mag).
+reference conditions). Errors: bias and sigma errors relative to the worst case over dv of
+|bias| + sigma at that (V, sky); sigma relative to itself; floor. By regime of sky - V (mag);
+points with the sky brighter than the star are not simulated.
 The numbers quoted in docs/tables.md come from this script.
 """
 from __future__ import annotations
@@ -26,20 +27,31 @@ def check(table, regimes=((2.0, np.inf), (0.0, 2.0))):
     hs = 0.5 * (table.sky_sb[1] - table.sky_sb[0])
     Vq = table.vmag[:-1] + hv
     Sq = table.sky_sb[:-1] + hs
-    g = simulate_grid(table.instrument, table.method, Vq, Sq, dvq,
-                      engine=table.metadata["engine"])
+    shape = (Vq.size, Sq.size, dvq.size)
+    bias, sigma, floor = (np.full(shape, np.nan) for _ in range(3))
+    for i, v in enumerate(Vq):   # the simulator is not asked where the sky outshines the star
+        ok = np.flatnonzero(Sq - v >= 0)
+        if ok.size == 0:
+            continue
+        try:
+            g = simulate_grid(table.instrument, table.method, [v], Sq[ok], dvq,
+                              engine=table.metadata["engine"])
+        except np.linalg.LinAlgError:
+            continue
+        bias[i, ok], sigma[i, ok], floor[i, ok] = g.bias_ms[0], g.sigma_ms[0], g.floor_ms[0]
     r = table.lookup(Vq[:, None, None], Sq[None, :, None], dvq[None, None, :])
-    tot = np.abs(g.bias_ms) + g.sigma_ms
+    tot = np.abs(bias) + sigma
     worst = np.nanmax(tot, axis=2, keepdims=True)
-    eb = np.abs(r.bias_ms - g.bias_ms) / worst
-    es = np.abs(r.sigma_ms / g.sigma_ms - 1)
-    ef = np.abs(r.floor_ms / g.floor_ms - 1)
+    eb = np.abs(r.bias_ms - bias) / worst
+    es = np.abs(r.sigma_ms / sigma - 1)
+    esw = np.abs(r.sigma_ms - sigma) / worst
+    ef = np.abs(r.floor_ms / floor - 1)
     contrast = (Sq[None, :] - Vq[:, None])[..., None] * np.ones_like(eb)
     out = {}
     for lo, hi in regimes:
         sel = (contrast >= lo) & (contrast < hi) & np.isfinite(eb) & np.isfinite(es)
-        out[(lo, hi)] = (float(np.max(eb[sel])), float(np.max(es[sel])),
-                         float(np.max(ef[sel])), int(sel.sum()))
+        out[(lo, hi)] = (float(np.max(eb[sel])), float(np.max(esw[sel])),
+                         float(np.max(es[sel])), float(np.max(ef[sel])), int(sel.sum()))
     return out, dvq.size
 
 
@@ -55,10 +67,10 @@ def main(argv=None):
     for m in methods:
         table = load_table(args.instrument, m)
         res, n_dv = check(table)
-        for (lo, hi), (eb, es, ef, n) in res.items():
-            print(f"{args.instrument}/{m:<18} sky-V in [{lo:g}, {hi:g}) mag: max |bias err| "
-                  f"{eb * 100:.3f}% of worst, sigma {es * 100:.3f}%, floor {ef * 100:.4f}% "
-                  f"({n} points)")
+        for (lo, hi), (eb, esw, es, ef, n) in res.items():
+            print(f"{args.instrument}/{m:<18} sky-V in [{lo:g}, {hi:g}) mag: max error of "
+                  f"bias {eb * 100:.3f}% and sigma {esw * 100:.3f}% of the worst case; "
+                  f"sigma {es * 100:.3f}% of itself; floor {ef * 100:.4f}% ({n} points)")
 
 
 if __name__ == "__main__":

@@ -24,16 +24,16 @@ FIELD_LAWS = {
                     doc="signed bias / rho**p: linear in the flux ratio rho uncorrected "
                         "(FACTS 2)"),
     "var_sky_photon_ms2": dict(name="var_sky_photon_norm", unit="(m/s)^2", star_power=-1.0,
-                               rho_power=1.0, exptime_power=-1.0, interpolation="log_vmag_sky",
-                               doc="sky photon variance (science + sky fibre, bundle) / "
-                                   "(rho**p / F_star)"),
+                               rho_power=1.0, exptime_power=-1.0, interpolation="sqrt_dv_log_vmag_sky",
+                               doc="sqrt(sky photon variance (science + sky fibre, bundle) "
+                                   "/ (rho**p / F_star))"),
     "var_read_ms2": dict(name="var_read_norm", unit="(m/s)^2", star_power=-2.0, rho_power=0.0,
-                         exptime_power=-2.0, interpolation="log_vmag_sky",
-                         doc="read-noise variance / (rho**p / F_star^2)"),
+                         exptime_power=-2.0, interpolation="sqrt_dv_log_vmag_sky",
+                         doc="sqrt(read-noise variance / (rho**p / F_star^2))"),
     "var_star_ms2": dict(name="var_star_norm", unit="(m/s)^2", star_power=-1.0, rho_power=0.0,
-                         exptime_power=-1.0, interpolation="log_vmag_sky",
-                         doc="star-photon variance a correction mixes in / "
-                             "(rho**p / F_star)"),
+                         exptime_power=-1.0, interpolation="sqrt_dv_log_vmag_sky",
+                         doc="sqrt(star-photon variance a correction mixes in / "
+                             "(rho**p / F_star))"),
 }
 
 
@@ -139,10 +139,12 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
         p = measure_rho_power(base, rho, default=law["rho_power"])
         law["rho_power"] = p
         norm = base / rho ** p
-        if law["interpolation"] == "log_vmag_sky":
-            # strictly positive for log interpolation: floor at 1e-25 of the field's maximum
+        if law["interpolation"] == "sqrt_dv_log_vmag_sky":
+            # stored as a square root (linear in dv follows a variance vanishing like dv^2),
+            # strictly positive for the log across V and sky (floor 1e-12 of the maximum)
+            norm = np.sqrt(norm)
             top = float(np.nanmax(norm))
-            norm = np.where(np.isnan(norm), np.nan, np.maximum(norm, max(top * 1e-25, 1e-37)))
+            norm = np.where(np.isnan(norm), np.nan, np.maximum(norm, max(top * 1e-12, 1e-30)))
         arrays[law["name"]] = norm.astype(np.float32)
         star_power = law.pop("star_power")
         fields.append({"quantity": key, "star_flux_power": star_power - p,

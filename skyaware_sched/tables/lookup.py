@@ -10,8 +10,9 @@ instrument's standard exposure time ``t0`` and reference conditions):
   builder measures p at the grid's small-rho edge. ``bias_norm`` is then nearly flat in V
   and sky and interpolates accurately on a coarse magnitude grid (linearly);
 - the variance components of sigma (DESIGN.md, interfaces.md "Simulator grid API"), each
-  divided by its law (interpolated linearly in dv, where a component can vanish like dv^2,
-  then linearly in ln across V and sky, so any power of rho is followed exactly): ``var_sky_photon`` ~ rho**p / F_star / t (p = 1),
+  divided by its law and stored as a square root (interpolated linearly in dv, which
+  follows a component vanishing like dv^2, then linearly in log across V and sky, so any
+  power of rho is followed exactly): ``var_sky_photon`` ~ rho**p / F_star / t (p = 1),
   ``var_read`` ~ rho**p / F_star^2 / t^2, ``var_star`` ~ rho**p / F_star / t (p measured;
   components zero everywhere are absent). Since the simulator's means depend on (rho, dv)
   only and its noise terms on rho divided by F_star or F_star^2 (simulate/engines.py), these
@@ -56,6 +57,9 @@ from .format import AXES, FLOOR_ARRAY, TableError, read_table_bytes, read_table_
 
 _LOG2_10_04 = np.float32(0.4 * np.log2(10.0))  # 10**(-0.4 m) = 2**(-_LOG2_10_04 m)
 CHUNK = 1 << 15
+#: interpolation modes of the stored fields -> power of the stored value (0: linear; else
+#: linear in dv, then log across V and sky, the stored value being value**(1/power))
+_LOG_POWER = {"linear": 0, "log_vmag_sky": 1, "sqrt_dv_log_vmag_sky": 2}
 #: sky_sb - V (mag) below which results are flagged UNSAFE: the sky outshines the star
 UNSAFE_BELOW_CONTRAST_MAG = 0.0
 PACKAGE_DATA = "skyaware_sched.error_tables"
@@ -209,9 +213,14 @@ class ErrorTable:
         self._laws = []
         for k, name in enumerate(names):
             f = self.fields[name]
+            mode = f.get("interpolation", "linear")
+            if mode not in _LOG_POWER:
+                raise TableError(f"field '{name}': unknown interpolation '{mode}'",
+                                 file=self.source or None)
+            # is_log: 0 (linear), else the power of the stored value (2: a square root)
             self._laws.append((k, name, np.float32(f["star_flux_power"]),
                                np.float32(f["sky_flux_power"]), float(f["exptime_power"]),
-                               f.get("interpolation", "linear") == "log_vmag_sky"))
+                               _LOG_POWER[mode]))
 
     # -- lookup ---------------------------------------------------------------------------
     def lookup(self, vmag, sky_sb, dv_kms, exptime_s=None, *, nonsolar_sb=None) -> LookupResult:
@@ -268,7 +277,8 @@ class ErrorTable:
         corners = [base] + [base + off for off in self._offsets[1:]]
         vals = []
         for (k, name, p_star, p_sky, p_t, is_log), pairs in zip(self._laws, self._pairs):
-            # along dv: value + td * step (linear: variances may vanish like dv^2 at dv = 0)
+            # along dv: value + td * step (variances stored as square roots: linear in dv
+            # follows a variance that vanishes like dv^2 at dv = 0)
             c = []
             for idx in corners:
                 p = np.take(pairs, idx).view(np.float32).reshape(-1, 2)
@@ -285,7 +295,9 @@ class ErrorTable:
         for k, name, p_star, p_sky, p_t, is_log in self._laws:
             # physical = stored * F_star**p_star * F_sky**p_sky * (t/t0)**p_t, F = 10**(-0.4 m)
             arg = (p_star * V + p_sky * S) * (-_LOG2_10_04)
-            if is_log:  # interpolated log2(value / law): one exp2 gives the physical value
+            if is_log == 2:  # interpolated log2 sqrt(value / law): one exp2 gives the value
+                val = np.exp2(vals[k] + vals[k] + arg)
+            elif is_log:     # interpolated log2(value / law)
                 val = np.exp2(vals[k] + arg)
             else:
                 val = vals[k] * np.exp2(arg)
