@@ -673,7 +673,10 @@ def _forecast_methods(targets, starts, site=None, *, instrument: str, tables: di
                 if not present.any():
                     continue
                 dv = np.where(np.isfinite(dv_nominal[c]), dv_nominal[c], 0.0) - offset_kms
-                res = _lookup(table, needed, v_eff, np.where(present, comp_sb[c], 25.0), dv,
+                # only where the component is present (the Moon is up half the time,
+                # twilight only at the ends of the night); zero elsewhere, as before
+                where = present if needed is None else (present & needed)
+                res = _lookup(table, where, v_eff, np.where(present, comp_sb[c], 25.0), dv,
                               texp_g)
                 bias += np.where(present, res.bias_ms, 0.0)
                 unsafe |= present & ((res.flags & 32) > 0)
