@@ -95,3 +95,54 @@ def test_rebuild_is_bit_identical_and_dask_equals_local(tmp_path):
     arrays, meta = read_table_file(tmp_path / "d" / name)
     assert meta["source"] == "simulate_grid" and meta["seed"] == 7
     assert meta["engine"] == "fast"
+
+
+class _NoisySimulator:
+    """Stands in for simulate_grid to test the seed plumbing: every number is drawn from
+    default_rng(seed), as a Monte-Carlo engine's would be."""
+
+    def __init__(self):
+        self.seeds = []
+
+    def __call__(self, instrument, method, vmag, sky_sb, dv_kms, *, engine, realizations,
+                 seed):
+        from types import SimpleNamespace
+        self.seeds.append(seed)
+        rng = np.random.default_rng(seed)
+        shape = (len(vmag), len(sky_sb), len(dv_kms))
+        vs, vr = rng.uniform(1, 2, shape), rng.uniform(1, 2, shape)
+        return SimpleNamespace(
+            bias_ms=rng.normal(size=shape), var_sky_photon_ms2=vs, var_read_ms2=vr,
+            var_star_ms2=np.zeros(shape), sigma_ms=np.sqrt(vs + vr),
+            floor_ms=np.ones(shape), metadata={"exptime_s": 1200.0, "seed": seed})
+
+
+def test_seeds_reach_every_chunk_the_same_way_locally_and_on_dask(monkeypatch):
+    import skyaware_sched.simulate as simulate
+    from dask.distributed import LocalCluster
+
+    fake = _NoisySimulator()
+    monkeypatch.setattr(simulate, "simulate_grid", fake)
+    cfg = small_config(inner=6.0, step=0.5, outer=8.0, outer_step=1.0, engine="montecarlo")
+    local, meta = build_table(INSTRUMENT, "none", cfg, max_workers=1)
+    n_chunks = -(-cfg.dv_kms.size // cfg.dv_chunk)
+    assert fake.seeds == [chunk_seed(cfg.seed, c) for c in range(n_chunks)]
+    # chunk c holds exactly what default_rng(chunk_seed(seed, c)) drew
+    rng = np.random.default_rng(chunk_seed(cfg.seed, 1))
+    shape = (3, 3, cfg.dv_chunk)
+    rng.uniform(1, 2, shape), rng.uniform(1, 2, shape)
+    first = rng.normal(size=shape)
+    rho = 10 ** (-0.4 * (cfg.sky_sb[None, :, None] - cfg.vmag[:, None, None]))
+    p = next(f["rho_power"] for f in meta["fields"] if f["name"] == "bias_norm")
+    got = local["bias_norm"][:, :, cfg.dv_chunk:2 * cfg.dv_chunk] * rho ** p
+    assert np.allclose(got, first, rtol=1e-6)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                      dashboard_address=None) as cluster:
+        dask_arrays, dask_meta = build_table(INSTRUMENT, "none", cfg,
+                                             scheduler=cluster.scheduler_address)
+    assert dask_meta == meta
+    for name in local:
+        assert np.array_equal(local[name], dask_arrays[name])
+    reseeded = BuildConfig({**cfg.data, "simulation": {**cfg.data["simulation"], "seed": 8}})
+    other, _ = build_table(INSTRUMENT, "none", reseeded, max_workers=1)
+    assert not np.array_equal(other["bias_norm"], local["bias_norm"])
