@@ -244,7 +244,7 @@ def summary_text(plan: NightPlan) -> str:
     lines.append(f"CP-SAT: {s.status}, objective {s.objective:.6g}, bound {s.bound:.6g}, "
                  f"gap {100 * s.gap:.2f}%, {s.wall_s:.1f} s (forecast {plan.forecast_s:.1f} s)")
     lines.append("")
-    lines.append(f"{'scheduler':<22} {'exposures':>9} {'priority':>9} {'over budget':>11} "
+    lines.append(f"{'scheduler':<26} {'exposures':>9} {'priority':>9} {'over budget':>11} "
                  f"{'science h':>9} {'night used':>10} {'wall s':>7}")
     rows = [("skyaware CP-SAT", plan.result)] + [
         ({"greedy": "greedy (same forecast)",
@@ -252,7 +252,7 @@ def summary_text(plan: NightPlan) -> str:
         for k, v in plan.baselines.items()]
     for label, res in rows:
         b = _baseline_summary(res)
-        lines.append(f"{label:<22} {b['exposures']:>9d} {b['priority_sum']:>9.1f} "
+        lines.append(f"{label:<26} {b['exposures']:>9d} {b['priority_sum']:>9.1f} "
                      f"{b['over_budget_exposures']:>11d} {b['science_h']:>9.2f} "
                      f"{100 * b['night_fraction_used']:>9.0f}% {b['wall_s']:>7.1f}")
     return "\n".join(lines)

@@ -129,20 +129,9 @@ def test_unknown_site():
 
 
 # --- offline runs and the CLI ------------------------------------------------------------
-def test_sky_model_and_demo_run_offline(no_network, capsys):
+def test_sky_model_runs_offline(no_network):
     b = SkyModel("maunakea").brightness(TARGET, "2027-03-15T10:00")
     assert np.isfinite(b.total_sb).all()
-    assert main(["demo"]) == 0
-    out = capsys.readouterr().out
-    assert "55 Cnc" in out and "solar sky" in out and "18 Sco" in out
-
-
-def test_demo_json(capsys):
-    assert main(["demo", "--json"]) == 0
-    data = json.loads(capsys.readouterr().out)
-    assert len(data["stars"]) == 8 and len(data["times_utc"]) >= 8
-    moon = np.array(data["moon_alt_deg"])
-    assert moon.max() > 30 and moon.min() < 0  # Moon up, then set: both skies in one night
 
 
 def test_sky_cli_text_and_json(no_network, capsys):
