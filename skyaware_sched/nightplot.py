@@ -67,7 +67,8 @@ def plot_night(forecast, exposures: pd.DataFrame, path, *, title: str | None = N
     ax.axhline(30, color="0.5", lw=0.6, ls="-.")
     ax.set_ylim(0, 90)
     ax.set_xlim(hours[0], hours[-1])
-    ticks = np.arange(np.ceil(hours[0]), np.floor(hours[-1]) + 1)
+    first = (1.0 - (t0.utc.jd * 24.0 + 12.0) % 1.0) % 1.0  # hours to the next whole UTC hour
+    ticks = np.arange(first, hours[-1] + 1e-9, 1.0)
     ax.set_xticks(ticks)
     ax.set_xticklabels([(t0 + h * u.h).utc.isot[11:16] for h in ticks])
     ax.set_xlabel(f"UTC, night starting {t0.utc.isot[:10]}")
