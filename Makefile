@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test app install clean
+.PHONY: demo test app install clean browser
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -19,7 +19,11 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/skyaware-sched demo
 
-test: $(STAMP)
+# Debian's headless Chromium for the app's end-to-end test (a no-op when installed)
+browser:
+	./scripts/install_browser.sh
+
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -n 2 -q
 
 app: $(STAMP)

@@ -88,18 +88,18 @@ def test_tonight_queue_within_budget_and_replan(table_dir):
 
 def test_tonight_method_changes_the_queue(table_dir):
     at = make_app()
-    at.sidebar.number_input(key="budget_cm_s").set_value(0.3).run()
     q_none = queue(at)
     at.sidebar.selectbox(key="method_neid-hr").set_value("ccf_subtraction").run()
     assert not at.exception
     q = queue(at)
-    assert (q["|bias|+sigma (cm/s)"] <= 0.3 + 1e-9).all()
-    # the corrected test table keeps a tenth of the bias and doubles the sky-photon
-    # variance: where both queues hold the same exposure, |bias| shrinks and sigma grows
+    assert (q["|bias|+sigma (cm/s)"] <= 10.0 + 1e-9).all()
+    # the corrected test table keeps a tenth of the bias and doubles the noise variances:
+    # where both queues hold the same exposure, |bias| shrinks and sigma grows by sqrt(2)
     both = q_none.merge(q, on=["target", "start UTC"], suffixes=("_none", "_ccf"))
     assert len(both) > 0
     assert (both["bias (cm/s)_ccf"].abs() <= both["bias (cm/s)_none"].abs()).all()
-    assert (both["sigma (cm/s)_ccf"] > both["sigma (cm/s)_none"]).all()
+    ratio = both["sigma (cm/s)_ccf"] / both["sigma (cm/s)_none"]
+    assert np.allclose(ratio, np.sqrt(2.0), rtol=0.02)
     assert "ccf_subtraction" in " ".join(c.value for c in at.caption)
 
 

@@ -17,7 +17,8 @@ def write_analytic_tables(directory: Path, instrument: str = "neid-hr") -> dict:
     """``<instrument>__<method>.npz`` for none and the sky-fibre corrections.
 
     'none' is the peak-pulling law of test_tables.py; the corrections keep
-    CORRECTED_BIAS_FRACTION of its bias and twice its sky-photon variance.
+    CORRECTED_BIAS_FRACTION of its bias and have twice its sky-photon and read-noise
+    variances (a second fibre's spectrum is subtracted).
     """
     from skyaware_sched.tables.build import assemble_table
     from skyaware_sched.tables.format import write_table_file
@@ -31,7 +32,7 @@ def write_analytic_tables(directory: Path, instrument: str = "neid-hr") -> dict:
         arrays, meta = assemble_table(
             instrument=instrument, method=method, vmag=vmag, sky_sb=sky, dv_kms=dv,
             bias_ms=fb * analytic_bias(V, S, D),
-            variances_ms2={"var_sky_photon_ms2": fv * vs, "var_read_ms2": vr},
+            variances_ms2={"var_sky_photon_ms2": fv * vs, "var_read_ms2": fv * vr},
             floor_ms=analytic_floor(vmag), exptime_s=T0,
             simulator={"note": "analytic peak-pulling law, TEST DATA"}, engine="analytic-test",
             seed=0, realizations=0, source="analytic-test")

@@ -38,7 +38,7 @@ def timeline(ex: pd.DataFrame, budget_cm_s: float) -> alt.Chart:
     return alt.Chart(df, title="Queue timeline").mark_bar(height=12).encode(
         x=alt.X("start:T", scale=alt.Scale(type="utc"), axis=UTC_AXIS),
         x2="end:T",
-        y=alt.Y("target:N", sort=order, title=None),
+        y=alt.Y("target:N", sort=order, title=None, axis=alt.Axis(labelOverlap=False)),
         color=alt.Color("contamination_cm_s:Q", scale=contamination_scale(budget_cm_s),
                         title="|bias|+sigma (cm/s)"),
         tooltip=["target", alt.Tooltip("start:T", format="%H:%M", title="start UTC"),
@@ -46,7 +46,7 @@ def timeline(ex: pd.DataFrame, budget_cm_s: float) -> alt.Chart:
                  alt.Tooltip("total_cm_s:Q", format=".3g", title="contamination cm/s"),
                  alt.Tooltip("altitude_deg:Q", format=".1f"),
                  alt.Tooltip("dv_kms:Q", format=".1f", title="dv km/s")],
-    ).properties(height=max(120, 16 * len(order)))
+    ).properties(height=max(120, 18 * len(order)))
 
 
 def altitude(forecast, ex: pd.DataFrame, budget_cm_s: float, *, every: int = 5,

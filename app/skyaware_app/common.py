@@ -280,9 +280,14 @@ def sidebar() -> tuple[str, Inputs]:
     night = sb.date_input("Night beginning on (local date)", key="night",
                           **({} if "night" in st.session_state else
                              {"value": default_night(site)}))
-    sem = sb.date_input("Semester (date range)", key="semester",
-                        **({} if "semester" in st.session_state else
-                           {"value": default_semester(night)}))
+    # the semester follows the night until the user sets it
+    auto = default_semester(night)
+    previous = st.session_state.get("_semester_auto")
+    current = st.session_state.get("semester")
+    if current is None or (previous is not None and tuple(current) == previous):
+        st.session_state["semester"] = auto
+    st.session_state["_semester_auto"] = auto
+    sem = sb.date_input("Semester (date range)", key="semester")
     if isinstance(sem, (list, tuple)) and len(sem) == 2:
         semester = (sem[0], sem[1])
     else:  # half-entered range

@@ -26,6 +26,10 @@ def queue_frame(ex: pd.DataFrame) -> pd.DataFrame:
         df[f"{key}_cm_s"] = df[f"{key}_ms"] * 100.0
     for key in ("start_utc", "end_utc"):
         df[key] = df[key].astype(str).str.slice(0, 16).str.replace("T", " ")
+    digits = {"altitude_deg": 1, "airmass": 3, "moon_sep_deg": 1, "sky_solar_sb": 2,
+              "dv_kms": 2, "bias_cm_s": 4, "sigma_cm_s": 4, "total_cm_s": 4, "floor_cm_s": 2}
+    df = df.round(digits)
+    df["bias_cm_s"] = df["bias_cm_s"] + 0.0  # no "-0"
     return df[list(QUEUE_COLUMNS)].rename(columns=QUEUE_COLUMNS)
 
 
