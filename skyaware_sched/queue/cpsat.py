@@ -42,13 +42,21 @@ PRIORITY_SCALE = 100
 TIE_SCALE = 100
 CONTAMINATION_SCALE = 100000  # integer units of 10 micro-m/s for the accumulated budget
 
+#: Full-problem subsolvers, in the order CP-SAT hands them to its workers (the first ones get
+#: a worker when there are few). Measured on the 200-target benchmark (docs/queue.md): with
+#: CP-SAT's default portfolio 2 workers stalled at a 12-14 % gap in 30 s, 16 workers proved
+#: optimality in 9 s (the reduced-cost LP worker found the optimum, max_lp the bound); with
+#: "reduced_costs" first, 2 workers prove it in about 2 s.
+SUBSOLVERS = ("reduced_costs", "max_lp", "default_lp", "quick_restart")
+
 
 def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                 num_workers: int = 2, seed: int = 0,
                 deterministic_time: float | None = None, stride: int = 1,
                 cliques: bool = True, hint: bool = True, log: bool = False,
                 formulation: str = "compact", tie_break_share: float = 0.2,
-                conservative_share: float = 0.25) -> QueueResult:
+                conservative_share: float = 0.25,
+                subsolvers: tuple | None = SUBSOLVERS) -> QueueResult:
     """Optimise the night with CP-SAT.
 
     time_limit_s : wall-clock limit (s), ``None`` for none.
@@ -66,6 +74,8 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     tie_break_share : fraction of the time limit kept for phase 2 (the tie-break).
     conservative_share : slews only: fraction of the time limit for the warm-start model.
     log : print CP-SAT's search log.
+    subsolvers : CP-SAT full-problem subsolvers for phase 1 (:data:`SUBSOLVERS`); ``None`` =
+        CP-SAT's own default portfolio (always used for phase 2).
     """
     from ortools.sat.python import cp_model
 
@@ -86,12 +96,14 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         if hint and problem.overheads.sequence_dependent and n and conservative_share > 0:
             warm, warm_details = _conservative_warm_start(
                 problem, prep, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
-                deterministic_time=deterministic_time, stride=stride, share=conservative_share)
+                deterministic_time=deterministic_time, stride=stride, share=conservative_share,
+                subsolvers=subsolvers)
         result = _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model,
                                 time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
                                 deterministic_time=deterministic_time, stride=stride, hint=hint,
                                 log=log, tie_break_share=tie_break_share, warm=warm,
-                                det_used=warm_details.get("deterministic_work", 0.0))
+                                det_used=warm_details.get("deterministic_work", 0.0),
+                                subsolvers=subsolvers)
         result.solver.details.update(warm_details)
         return result
     if formulation != "time-indexed":
@@ -298,9 +310,13 @@ def _add_hints(model, x, presence, visits):
     del present_nodes
 
 
+
+
 def _set_params(solver, *, time_limit_s, num_workers, seed, deterministic_time, log,
-                light_presolve=False):
+                light_presolve=False, subsolvers=SUBSOLVERS):
     params = solver.parameters
+    if subsolvers:
+        params.subsolvers.extend(list(subsolvers))
     if light_presolve:
         # measured: on the 200-target AddCircuit model, presolve probing alone took 10-13 s of
         # a 30 s budget; without it presolve takes < 1 s and the LP bound appears at once
@@ -317,7 +333,7 @@ def _set_params(solver, *, time_limit_s, num_workers, seed, deterministic_time, 
 
 
 def _conservative_warm_start(problem, prep, *, time_limit_s, num_workers, seed,
-                            deterministic_time, stride, share):
+                            deterministic_time, stride, share, subsolvers=SUBSOLVERS):
     """Sequence-dependent slews: first solve the FIXED-overhead model whose acquisition is the
     largest transition of the matrix (settle + worst slew). Its schedules are valid under the
     real slews, so the best one found is a warm start (hint) for the AddCircuit model."""
@@ -330,7 +346,8 @@ def _conservative_warm_start(problem, prep, *, time_limit_s, num_workers, seed,
     sub = solve_cpsat(conservative, time_limit_s=None if time_limit_s is None
                       else share * time_limit_s, num_workers=num_workers, seed=seed,
                       deterministic_time=None if deterministic_time is None
-                      else share * deterministic_time, stride=stride, tie_break_share=0.0)
+                      else share * deterministic_time, stride=stride, tie_break_share=0.0,
+                      subsolvers=subsolvers)
     return sub.visits, {"warm_start_acquisition_s": worst_s,
                         "warm_start_priority_sum": sub.solver.science,
                         "warm_start_wall_s": sub.solver.wall_s,
@@ -339,7 +356,7 @@ def _conservative_warm_start(problem, prep, *, time_limit_s, num_workers, seed,
 
 def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time_limit_s,
                    num_workers, seed, deterministic_time, stride, hint, log, tie_break_share,
-                   warm=None, det_used=0.0):
+                   warm=None, det_used=0.0, subsolvers=SUBSOLVERS):
     """Compact model: one optional interval per visit with a variable start whose domain is the
     visit's allowed starts; costs through AddElement; NoOverlap; AddCircuit for slews."""
     from ortools.sat.python import cp_model
@@ -446,10 +463,11 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
                     continue
                 model.add_hint(lit, int((tail, head) in used))
 
-    def run(limit_s, det_s, light):
+    def run(limit_s, det_s, light, subs):
         solver = cp_model.CpSolver()
         _set_params(solver, time_limit_s=limit_s, num_workers=num_workers, seed=seed,
-                    deterministic_time=det_s, log=log, light_presolve=light)
+                    deterministic_time=det_s, log=log, light_presolve=light,
+                    subsolvers=subs)
         status = solver.solve(model)
         found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
         visits = ([(k[0], int(solver.value(start[k]))) for k in keys
@@ -470,7 +488,8 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
     limit1 = None if time_limit_s is None else max(time_limit_s - build_s, 0.1) * share
     det1 = None if deterministic_time is None else deterministic_time * share
     model.maximize(science_expr)
-    solver, status, visits = run(limit1, det1, bool(arcs))
+    solver, status, visits = run(limit1, det1, bool(arcs), subsolvers)
+    phase1_s = time.perf_counter() - t_wall
     status_name = solver.status_name(status)
     solve_s = float(solver.wall_time)
     work = float(solver.deterministic_time)
@@ -494,8 +513,9 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
             elapsed = time.perf_counter() - t_wall
             limit2 = None if time_limit_s is None else max(time_limit_s - elapsed, 0.1)
             det2 = None if deterministic_time is None else deterministic_time - work
+            # phase 2 keeps CP-SAT's default portfolio: measured faster on the tie-break
             solver2, status2, visits2 = run(limit2, max(det2, 0.1) if det2 is not None else None,
-                                            True)
+                                            True, None)
             solve_s += float(solver2.wall_time)
             work += float(solver2.deterministic_time)
             if visits2 is not None and _tie_total(prep, visits2) <= tie_cost_value:
@@ -513,6 +533,7 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
                "big_m": int(big_m), "priority_scale": PRIORITY_SCALE,
                "greedy_hint_priority_sum": float(sum(problem.priority[t] for t, _ in greedy)),
                "deterministic_work": work, "tie_break_share": tie_break_share,
+               "phase1_s": phase1_s,
                "tie_break_cost": tie_cost_value}
     science_bound = bound / PRIORITY_SCALE if np.isfinite(bound) and not soft else float("nan")
     return _finish(problem, visits, status_name, objective, bound, science_bound, t_wall,

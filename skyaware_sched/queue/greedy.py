@@ -1,9 +1,12 @@
 """Greedy baselines (also the CP-SAT warm start).
 
 ``rule="priority"`` (default): targets in order of decreasing priority (ties: fewer allowed
-starts first, then input order); each visit of a target goes to its cheapest feasible start
-(lowest tie-break cost = lower contamination, lower airmass; then earliest) that keeps every
-visit already placed valid (overheads to its neighbours, spacing to the target's other visits).
+starts first, then input order); each visit of a target goes to a feasible start that keeps
+every visit already placed valid (overheads to its neighbours, spacing to the target's other
+visits, accumulated budget). ``placement="flush"`` (default) takes the start that leaves the
+least free time on its tighter side (flush against a placed visit or the grid edge, so the
+free time stays in few large pieces), then the lowest tie-break cost (lower contamination,
+lower airmass), then the earliest; ``placement="cheapest"`` takes the lowest cost first.
 Nothing already placed is ever moved.
 
 ``rule="dispatch"`` (best next slot): a time-forward dispatcher. From the end of the last visit,
@@ -26,8 +29,9 @@ from .result import QueueResult, SolverReport, build_result
 class _Timeline:
     """Placed visits sorted by start; checks the overhead rule start_next >= end_prev + T."""
 
-    def __init__(self, prep: Prepared):
+    def __init__(self, prep: Prepared, n_slots: int):
         self.prep = prep
+        self.n_slots = n_slots
         self.starts: list[int] = []
         self.items: list[tuple[int, int]] = []  # (start, target)
 
@@ -46,6 +50,21 @@ class _Timeline:
                 return False
         return True
 
+    def slack(self, t: int, s: int) -> int:
+        """Free slots left between a visit of t at s and its neighbours (or the grid edges),
+        on the tighter side: 0 = flush against something."""
+        prep = self.prep
+        i = bisect.bisect_left(self.starts, s)
+        left = prep.lead
+        if i > 0:
+            ps, pt = self.items[i - 1]
+            left = ps + prep.visit_slots[pt] + prep.transition[pt, t]
+        right = self.n_slots
+        if i < len(self.items):
+            ns, nt = self.items[i]
+            right = ns - prep.transition[t, nt]
+        return int(min(s - left, right - (s + prep.visit_slots[t])))
+
     def add(self, t: int, s: int):
         i = bisect.bisect_left(self.starts, s)
         self.starts.insert(i, s)
@@ -57,11 +76,12 @@ def _spacing_ok(starts_of_target: list[int], s: int, spacing: int) -> bool:
 
 
 def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: str = "priority",
-                  stride: int = 1, lookahead_slots: int = 0) -> list[tuple[int, int]]:
+                  stride: int = 1, lookahead_slots: int = 0,
+                  placement: str = "flush") -> list[tuple[int, int]]:
     """Visits [(target, start slot)] of the greedy schedule (see module docstring)."""
     prep = prep or prepare(problem)
     n = problem.n_targets
-    line = _Timeline(prep)
+    line = _Timeline(prep, problem.n_slots)
     placed: dict[int, list[int]] = {t: [] for t in range(n)}
     total = np.zeros(n)
     cap = problem.budget.per_target_total_ms
@@ -86,14 +106,18 @@ def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: 
             c = cands[t]
             if c.size == 0:
                 continue
-            ranked = c[np.lexsort((c, prep.tie[t, c] + prep.penalty[t, c]))]
+            cost = prep.tie[t, c] + prep.penalty[t, c]
             for _ in range(problem.visits[t]):
-                for s in ranked:
-                    if ok(t, int(s)):
-                        place(t, int(s))
-                        break
-                else:
+                fit = np.array([ok(t, int(s)) for s in c], dtype=bool)
+                if not fit.any():
                     break
+                cf, costf = c[fit], cost[fit]
+                if placement == "flush":
+                    slack = np.array([line.slack(t, int(s)) for s in cf])
+                    best = cf[np.lexsort((cf, costf, slack))[0]]
+                else:
+                    best = cf[np.lexsort((cf, costf))[0]]
+                place(t, int(best))
     elif rule == "dispatch":
         now, last = 0, None
         horizon = problem.n_slots
@@ -129,11 +153,12 @@ def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: 
     return sorted(((t, s) for t in placed for s in placed[t]), key=lambda v: v[1])
 
 
-def solve_greedy(problem: QueueProblem, *, rule: str = "priority",
-                 lookahead_slots: int = 0) -> QueueResult:
+def solve_greedy(problem: QueueProblem, *, rule: str = "priority", lookahead_slots: int = 0,
+                 placement: str = "flush") -> QueueResult:
     """The greedy baseline as a :class:`QueueResult` (status HEURISTIC)."""
     t0 = time.perf_counter()
-    visits = greedy_visits(problem, rule=rule, lookahead_slots=lookahead_slots)
+    visits = greedy_visits(problem, rule=rule, lookahead_slots=lookahead_slots,
+                           placement=placement)
     wall = time.perf_counter() - t0
     report = SolverReport(method=f"greedy-{rule}", status="HEURISTIC", wall_s=wall,
                           solve_s=wall)

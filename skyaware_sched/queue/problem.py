@@ -27,7 +27,6 @@ REASON_NEVER_UP = "never up"
 REASON_OVER_BUDGET = "never under budget at any time it is up"
 REASON_LOST = "lost to higher priorities"
 REASON_NOT_FOUND = "not placed before the time limit (solution not proven optimal)"
-REASON_EXCLUDED = "excluded by the per-target accumulated budget"
 
 
 @dataclass(frozen=True)
