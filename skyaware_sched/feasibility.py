@@ -111,24 +111,37 @@ def night_windows(nights, site, *, sun_altitude_deg: float = -12.0):
                  format="jd", scale="utc")
         return SunMoon(t, site.location).sun_alt_deg.reshape(minutes.shape) - sun_altitude_deg
 
-    coarse = np.broadcast_to(np.arange(0.0, 1441.0, 30.0), (n, 49))
-    dark = sun_alt(coarse) < 0
+    coarse = np.broadcast_to(np.arange(0.0, 1441.0, 60.0), (n, 25))
+    alt_c = sun_alt(coarse)
+    dark = alt_c < 0
     k0 = np.argmax(dark, axis=1)
-    k1 = 48 - np.argmax(dark[:, ::-1], axis=1)
-    regular = dark.any(axis=1) & (k0 > 0) & (k1 < 48)
+    k1 = 24 - np.argmax(dark[:, ::-1], axis=1)
+    regular = dark.any(axis=1) & (k0 > 0) & (k1 < 24)
     k0 = np.where(regular, k0, 1)
-    k1 = np.where(regular, k1, 47)
-    fine = np.concatenate([30.0 * (k0 - 1)[:, None] + np.arange(31.0)[None, :],
-                           30.0 * k1[:, None] + np.arange(31.0)[None, :]], axis=1)
-    alt = sun_alt(fine)
-    a0, a1 = alt[:, :31], alt[:, 31:]
-    j0 = np.argmax(a0 < 0, axis=1)            # first dark minute in the evening bracket
-    j1 = 30 - np.argmax((a1 < 0)[:, ::-1], axis=1)  # last dark minute in the morning one
+    k1 = np.where(regular, k1, 23)
     rows = np.arange(n)
-    f0 = a0[rows, j0 - 1] / (a0[rows, j0 - 1] - a0[rows, j0])
-    f1 = a1[rows, j1] / (a1[rows, j1] - a1[rows, j1 + 1])
-    start_min = 30.0 * (k0 - 1) + j0 - 1 + f0
-    end_min = 30.0 * k1 + j1 + f1
+    # bisection on the 1-minute lattice: evening (lo light, hi dark), morning (lo dark,
+    # hi light); each step evaluates the Sun at both midpoints of every night at once
+    e_lo, e_hi = 60 * (k0 - 1), 60 * k0
+    m_lo, m_hi = 60 * k1, 60 * (k1 + 1)
+    ae_lo, ae_hi = alt_c[rows, k0 - 1], alt_c[rows, k0]
+    am_lo, am_hi = alt_c[rows, k1], alt_c[rows, k1 + 1]
+    while np.any(e_hi - e_lo > 1) or np.any(m_hi - m_lo > 1):
+        e_mid, m_mid = (e_lo + e_hi) // 2, (m_lo + m_hi) // 2
+        a = sun_alt(np.stack([e_mid, m_mid], axis=1).astype(float))
+        ae, am = a[:, 0], a[:, 1]
+        go = e_hi - e_lo > 1
+        to_hi = go & (ae < 0)
+        to_lo = go & ~(ae < 0)
+        e_hi, ae_hi = np.where(to_hi, e_mid, e_hi), np.where(to_hi, ae, ae_hi)
+        e_lo, ae_lo = np.where(to_lo, e_mid, e_lo), np.where(to_lo, ae, ae_lo)
+        go = m_hi - m_lo > 1
+        to_lo = go & (am < 0)
+        to_hi = go & ~(am < 0)
+        m_lo, am_lo = np.where(to_lo, m_mid, m_lo), np.where(to_lo, am, am_lo)
+        m_hi, am_hi = np.where(to_hi, m_mid, m_hi), np.where(to_hi, am, am_hi)
+    start_min = e_lo + ae_lo / (ae_lo - ae_hi)
+    end_min = m_lo + am_lo / (am_lo - am_hi)
     starts = Time(noon_jd1, noon_jd2 + start_min / 1440.0, format="jd", scale="utc")
     ends = Time(noon_jd1, noon_jd2 + end_min / 1440.0, format="jd", scale="utc")
     if not regular.all():  # polar day/night or a crossing near noon: the reference code
@@ -217,7 +230,7 @@ def danger_band(table, fraction: float = DANGER_FRACTION) -> tuple[float, float]
     return float(grid[inside[0]]), float(grid[inside[-1]])
 
 
-def min_sky_minus_v(table, vmag, exptime_s, budget_ms: float, *, step_mag: float = 0.02):
+def min_sky_minus_v(table, vmag, exptime_s, budget_ms: float, *, step_mag: float = 0.1):
     """Smallest sky - V (mag) whose worst case over dv of |bias| + sigma meets the budget.
 
     At the star's catalogue ``vmag`` (the table's reference airmass and seeing) and
@@ -232,7 +245,10 @@ def min_sky_minus_v(table, vmag, exptime_s, budget_ms: float, *, step_mag: float
     for t in np.unique(texp[np.isfinite(texp)]):
         # worst over dv on (V node, sky); the differential needed at each V node, then
         # interpolated in V for each star (at fixed sky - V the error depends weakly on V)
-        V, S, D = np.meshgrid(vnodes, sky, table.dv_kms, indexing="ij")
+        # |dv| <= 30 km/s holds the worst case: beyond it the CCF peaks (FWHM ~7 km/s) no
+        # longer overlap, the bias is ~0 and the sky noise is at its far-field value
+        dv = table.dv_kms[np.abs(table.dv_kms) <= 30.0]
+        V, S, D = np.meshgrid(vnodes, sky, dv, indexing="ij")
         res = table.lookup(V, S, D, np.full(V.shape, t))
         total = np.where((res.flags & 32) > 0, np.inf, np.asarray(res.total_ms, dtype=float))
         ok = np.max(total, axis=2) <= budget_ms  # (n_v, n_sky); sky fainter -> smaller
@@ -259,14 +275,19 @@ def _approx_altitude_deg(coords, lst_rad, lat_rad):
 
 
 def _evaluate_chunk(targets, grid: NightGrid, lst_rad, phase_of_slot, site_id, instrument,
-                    tables: dict, budget_ms: float, limits, keep_slots):
+                    tables: dict, budget_ms: float, limits, max_block_s, keep_slots):
     """Forecast one chunk of targets over all nights; per-night and per-phase sums.
 
     Returns a dict of arrays (n_chunk, ...) and, for ``keep_slots`` targets, the slot arrays.
     """
-    from .forecast import ObservingLimits, forecast_exposures
+    from .forecast import ObservingLimits, _forecast_methods, _SampleGrid, _time_geometry
 
     site = load_site(site_id)
+    if grid.n_slots:
+        # the Sun, Moon and observer on every night's full grid, once per process: each
+        # forecast below takes its subset (forecast._time_geometry keeps it)
+        _time_geometry(_SampleGrid(grid.segments, np.array([max_block_s]), grid.step_s).times,
+                       site)
     limits = limits or ObservingLimits()
     n_c, n_slots, n_nights = len(targets), grid.n_slots, len(grid.nights)
     min_alt = limits.min_altitude_deg if limits.min_altitude_deg is not None else \
@@ -285,18 +306,17 @@ def _evaluate_chunk(targets, grid: NightGrid, lst_rad, phase_of_slot, site_id, i
            "observable_phase": np.zeros((n_c, len(PHASES)), np.int32),
            "evaluated_slots": len(index)}
     observable = np.zeros((n_c, n_slots), bool)
-    feasible, totals = {}, {}
-    for m, table in tables.items():
-        fz = np.zeros((n_c, n_slots), bool)
-        tot = np.full((n_c, n_slots), np.nan, np.float32)
-        if len(index):
-            fc = forecast_exposures(targets, segments, site, instrument=instrument, method=m,
-                                    budget=budget_ms * u.m / u.s, table=table, limits=limits,
-                                    sample_step_s=grid.step_s)
+    feasible = {m: np.zeros((n_c, n_slots), bool) for m in tables}
+    totals = {m: np.full((n_c, n_slots), np.nan, np.float32) for m in tables}
+    if len(index):
+        # every method in one pass; tables looked up only inside observable blocks
+        fcs = _forecast_methods(targets, segments, site, instrument=instrument, tables=tables,
+                                budget=budget_ms * u.m / u.s, limits=limits,
+                                sample_step_s=grid.step_s, only_observable=True)
+        for m, fc in fcs.items():
             observable[:, index] = fc.observable
-            fz[:, index] = fc.feasible
-            tot[:, index] = np.where(fc.observable, fc.total_ms, np.nan)
-        feasible[m], totals[m] = fz, tot
+            feasible[m][:, index] = fc.feasible
+            totals[m][:, index] = np.where(fc.observable, fc.total_ms, np.nan)
     starts = grid.offsets[:-1]
 
     def per_night(mask):
@@ -408,7 +428,7 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
                        budget=10 * u.cm / u.s, step=10 * u.min, tables: dict | None = None,
                        methods=None, limits=None, requested_nights=None,
                        chunk_size: int = 64, max_plots: int = 60, scheduler=None,
-                       progress=None) -> FeasibilityResult:
+                       workers: int = 1, progress=None) -> FeasibilityResult:
     """Semester feasibility of ``targets`` (see the module docstring).
 
     Parameters
@@ -428,7 +448,8 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
     chunk_size : targets per chunk (memory ~ chunk_size x slots x 1 kB)
     max_plots : targets (first in the list) that keep slot arrays for calendar plots
     scheduler : Dask distributed scheduler address (or a ``distributed.Client``); None runs
-        the chunks here
+        the chunks on this machine
+    workers : local worker processes when no scheduler is given (1: in this process)
     """
     from .instruments import load_instrument
     from .tables import load_table, available_tables
@@ -447,6 +468,8 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
         raise InputError(f"targets without V magnitude: {', '.join(bad[:5])}", field="vmag")
     if not (1 <= int(chunk_size) <= 100_000):
         raise InputError("chunk size must be 1-100000", field="chunk_size")
+    if not (1 <= int(workers) <= 256):
+        raise InputError("workers must be 1-256", field="workers")
     d0, d1 = parse_night(start, "start"), parse_night(end, "end")
     if d1 < d0:
         raise InputError(f"end {d1} is before start {d0}", field="end")
@@ -489,9 +512,12 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
     keep_all = np.zeros(n_t, bool)
     keep_all[plotted] = True
     chunks = [order[i:i + int(chunk_size)] for i in range(0, n_t, int(chunk_size))]
-    args = (grid, lst_rad, phase_of_slot, site.id, inst.id, tables, budget_ms, limits)
+    texp = np.asarray(targets.exptime_s, dtype=float)
+    max_block_s = float(np.nanmax(np.where(np.isfinite(texp), texp, inst.exptime_s)))
+    args = (grid, lst_rad, phase_of_slot, site.id, inst.id, tables, budget_ms, limits,
+            max_block_s)
 
-    results = _run_chunks(targets, chunks, keep_all, args, scheduler, progress)
+    results = _run_chunks(targets, chunks, keep_all, args, scheduler, int(workers), progress)
 
     n_n = len(grid.nights)
     obs_n = np.zeros((n_t, n_n), np.int32)
@@ -523,13 +549,37 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
                       requested_nights, notes, evaluated)
 
 
-def _run_chunks(targets, chunks, keep_all, args, scheduler, progress):
-    if scheduler is None:
+_POOL_ARGS = None
+
+
+def _pool_init(args):
+    global _POOL_ARGS
+    _POOL_ARGS = args
+
+
+def _pool_chunk(chunk_targets, keep):
+    return _evaluate_chunk(chunk_targets, *_POOL_ARGS, keep_slots=keep)
+
+
+def _run_chunks(targets, chunks, keep_all, args, scheduler, workers, progress):
+    if scheduler is None and (workers <= 1 or len(chunks) <= 1):
         out = []
         for k, idx in enumerate(chunks):
             out.append(_evaluate_chunk(targets[idx], *args, keep_slots=keep_all[idx]))
             if progress:
                 progress(k + 1, len(chunks))
+        return out
+    if scheduler is None:  # local worker processes (fork: the modules are loaded already)
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx,
+                                 initializer=_pool_init, initargs=(args,)) as pool:
+            futures = [pool.submit(_pool_chunk, targets[idx], keep_all[idx]) for idx in chunks]
+            out = [f.result() for f in futures]
+        if progress:
+            progress(len(chunks), len(chunks))
         return out
     try:
         from distributed import Client

@@ -184,6 +184,9 @@ def test_dask_equals_local(table):
         remote = assess_feasibility(tg, "kpno", scheduler=cluster.scheduler_address, **kw)
     pd.testing.assert_frame_equal(local.table, remote.table)
     np.testing.assert_array_equal(local.feasible_slots["none"], remote.feasible_slots["none"])
+    # local worker processes too
+    pooled = assess_feasibility(tg, "kpno", workers=2, **kw)
+    pd.testing.assert_frame_equal(local.table, pooled.table)
 
 
 def test_report_files(tmp_path, table):
@@ -236,3 +239,21 @@ def test_cli_bad_input_exit_2_nothing_written(tmp_path, capsys, argv, message):
     assert message in capsys.readouterr().err
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []  # no temporary directory left behind
+
+
+def test_cli_run_with_the_packaged_tables(tmp_path, capsys):
+    out = tmp_path / "report"
+    code = main(["feasibility", "--site", "kpno", "--instrument", "neid-hr", "--targets", "demo",
+                 "--start", "2027-04-01", "--end", "2027-04-02", "--budget", "0.10",
+                 "--methods", "none,broadband", "--max-plots", "1", "--step", "20",
+                 "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    df = pd.read_csv(out / "feasibility.csv")
+    assert len(df) == len(demo_targets())
+    assert {"hours_under_budget_none", "hours_under_budget_broadband"} <= set(df.columns)
+    assert np.all(df["hours_under_budget"] <= df["hours_observable"] + 1e-9)
+    # the headline columns are those of each target's best method
+    per_method = df[["hours_under_budget_none", "hours_under_budget_broadband"]].max(axis=1)
+    np.testing.assert_allclose(df["hours_under_budget"], per_method)
+    assert set(df["best_method"]) <= {"none", "broadband"}
+    assert (out / "report.md").read_text().count("![") == 2  # program + one calendar

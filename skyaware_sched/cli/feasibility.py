@@ -26,6 +26,8 @@ def register(sub):
     p.add_argument("--chunk-size", type=int, default=64, help="targets per chunk (default 64)")
     p.add_argument("--max-plots", type=int, default=60,
                    help="calendar plots for the first N targets (default 60)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="local worker processes (default 1; ignored with --scheduler)")
     p.add_argument("--scheduler", default=None,
                    help="Dask distributed scheduler address (tcp://host:8786) to run on")
     p.add_argument("--out", required=True, help="output directory")
@@ -60,7 +62,7 @@ def run(args):
             targets, args.site, instrument=args.instrument, start=args.start, end=args.end,
             budget=args.budget * u.m / u.s, step=args.step * u.min, methods=methods,
             requested_nights=args.nights_per_target, chunk_size=args.chunk_size,
-            max_plots=args.max_plots, scheduler=args.scheduler)
+            max_plots=args.max_plots, scheduler=args.scheduler, workers=args.workers)
     result.notes.extend(notes)
     with atomic_output_dir(args.out) as tmp:
         written = write_report(result, tmp)
