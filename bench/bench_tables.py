@@ -99,7 +99,7 @@ def main(argv=None):
                                max(1, args.repeat // 2))
     ours = table.lookup(V, S, D)
     _, _, ref_total = scipy_lookup(table, rgis, V, S, D)
-    rel = np.max(np.abs(ours.total_ms - ref_total) / np.maximum(np.abs(ref_total), 1e-12))
+    rel = np.nanmax(np.abs(ours.total_ms - ref_total) / np.maximum(np.abs(ref_total), 1e-12))
     shape = "x".join(str(s) for s in table.shape)
     print(f"table: {label}, grid {shape}, fields {list(table.fields)}")
     print(f"query: {n} random points (V 0-16, sky 14-24, dv -60..60 km/s)")

@@ -196,18 +196,23 @@ class ErrorTable:
         return cls(arrays, metadata, source=str(path))
 
     def _prepare_kernel(self):
-        """Per field, (value, next-dv value - value) pairs packed as complex64, so that one
-        gather returns both dv neighbours and the dv interpolation is one multiply-add; and
-        the offsets of the 4 (V, sky) corners of a cell."""
+        """Per field, (value, next-dv value - value) float32 pairs, so that one gather returns
+        both dv neighbours and the dv interpolation is one multiply-add; two fields share one
+        16-byte gather (complex128 view), a lone one an 8-byte one (complex64); and the
+        offsets of the 4 (V, sky) corners of a cell."""
         names = list(self.fields)
         self._kernel_names = names
-        self._pairs = []
-        for name in names:
-            f = self.arrays[name]
-            pair = np.zeros(self.shape + (2,), dtype=np.float32)
-            pair[..., 0] = f
-            pair[..., :-1, 1] = f[..., 1:] - f[..., :-1]
-            self._pairs.append(pair.reshape(-1, 2).view(np.complex64).ravel())
+        self._groups = []   # (field indices, packed 1-D array)
+        for start in range(0, len(names), 2):
+            members = list(range(start, min(start + 2, len(names))))
+            packed = np.zeros(self.shape + (2 * len(members),), dtype=np.float32)
+            for j, k in enumerate(members):
+                f = self.arrays[names[k]]
+                packed[..., 2 * j] = f
+                packed[..., :-1, 2 * j + 1] = f[..., 1:] - f[..., :-1]
+            view = np.complex64 if len(members) == 1 else np.complex128
+            self._groups.append((members, packed.reshape(-1, 2 * len(members)).view(view)
+                                 .ravel()))
         n_v, n_s, n_d = self.shape
         self._offsets = (0, n_d, n_s * n_d, n_s * n_d + n_d)
         self._laws = []
@@ -275,20 +280,24 @@ class ErrorTable:
         n_s, n_d = self.shape[1], self.shape[2]
         base = (iv * n_s + is_) * n_d + id_
         corners = [base] + [base + off for off in self._offsets[1:]]
-        vals = []
-        for (k, name, p_star, p_sky, p_t, is_log), pairs in zip(self._laws, self._pairs):
+        vals = [None] * len(self._laws)
+        for members, packed in self._groups:
             # along dv: value + td * step (variances stored as square roots: linear in dv
             # follows a variance that vanishes like dv^2 at dv = 0)
-            c = []
+            width = 2 * len(members)
+            per_field = [[] for _ in members]
             for idx in corners:
-                p = np.take(pairs, idx).view(np.float32).reshape(-1, 2)
-                c.append(p[:, 0] + td * p[:, 1])
-            if is_log:  # then in log across V and sky: exact for any power of rho
-                c = [np.log2(ci) for ci in c]  # stored values are > 0 (builder floors them)
-            c00, c01, c10, c11 = c
-            c0 = c00 + ts * (c01 - c00)
-            c1 = c10 + ts * (c11 - c10)
-            vals.append(c0 + tv * (c1 - c0))
+                p = np.take(packed, idx).view(np.float32).reshape(-1, width)
+                for j in range(len(members)):
+                    per_field[j].append(p[:, 2 * j] + td * p[:, 2 * j + 1])
+            for j, k in enumerate(members):
+                c = per_field[j]
+                if self._laws[k][5]:  # then in log across V and sky: any power of rho exact
+                    c = [np.log2(ci) for ci in c]  # stored values > 0 (the builder floors)
+                c00, c01, c10, c11 = c
+                c0 = c00 + ts * (c01 - c00)
+                c1 = c10 + ts * (c11 - c10)
+                vals[k] = c0 + tv * (c1 - c0)
         x = np.exp2(_LOG2_10_04 * V)  # 1 / F_star, for the floor
         rt = None if T is None else np.float32(self.exptime_s) / T   # t0 / t
         var_total = np.zeros(V.size, dtype=np.float32)
