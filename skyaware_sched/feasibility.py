@@ -922,7 +922,7 @@ def write_report(result: FeasibilityResult, out_dir, *, title: str | None = None
         f"(|bias| + sigma), slots every {p['step_min']:g} min. Methods assessed: "
         f"{', '.join(p['methods'])}.", "",
         "## Program", "",
-        f"- Targets: {p['targets']} — " + ", ".join(f"{v}: {k}" for k, v in
+        f"- Targets: {p['targets']}: " + ", ".join(f"{k} {v}" for k, v in
                                                    p["targets_by_verdict"].items()),
         f"- Hours requested (visits x exposure time x nights): {p['hours_requested']:.1f} h; "
         f"shortfall (requested beyond what each target has under budget): "
