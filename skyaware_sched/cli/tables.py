@@ -88,17 +88,20 @@ def run_show(args):
         print(dumps(summary))
         return 0
     g = summary["grid"]
+    draws = ("noise propagated, no random draws" if summary["engine"] == "fast"
+             else f"{summary['realizations']} realizations")
     print(f"{table.instrument} / {table.method}  ({summary['source']}, engine "
-          f"{summary['engine']}, seed {summary['seed']}, {summary['realizations']} "
-          f"realizations, package {summary['package_version']})")
+          f"{summary['engine']}: {draws}, seed {summary['seed']}, package "
+          f"{summary['package_version']})")
     print(f"file {summary['file']}  checksum {summary['checksum'][:16]}")
     print(f"grid: V {g['vmag'][0]:g}-{g['vmag'][1]:g} ({g['vmag'][2]}), sky "
           f"{g['sky_sb'][0]:g}-{g['sky_sb'][1]:g} mag/arcsec^2 ({g['sky_sb'][2]}), dv "
           f"{g['dv_kms'][0]:g}..{g['dv_kms'][1]:g} km/s ({g['dv_kms'][2]}); exposure "
           f"{table.exptime_s:g} s")
     w = summary["worst_at"]
-    print(f"worst contamination error {summary['worst_total_ms']:.4g} m/s at V {w['vmag']:g}, "
-          f"sky {w['sky_sb']:g}, dv {w['dv_kms']:g} km/s")
+    print(f"worst contamination error where the star outshines the sky: "
+          f"{summary['worst_total_ms']:.4g} m/s at V {w['vmag']:g}, sky {w['sky_sb']:g}, "
+          f"dv {w['dv_kms']:g} km/s; {summary['invalid_cells']} invalid cells (NaN)")
     print("max over dv of |bias| + sigma (m/s); rows V, columns sky (mag/arcsec^2); "
           "last column: floor")
     skies = table.sky_sb

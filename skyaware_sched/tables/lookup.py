@@ -385,7 +385,10 @@ class ErrorTable:
         """A short description for ``skyaware-sched tables show``."""
         wc = self.worst_case()
         tot = wc["total_ms"]
-        i, j = np.unravel_index(np.argmax(np.where(np.isnan(tot), -np.inf, tot)), tot.shape)
+        # the headline is over the cells where the star outshines the sky (not UNSAFE)
+        safe = (self.sky_sb[None, :] - self.vmag[:, None]) >= UNSAFE_BELOW_CONTRAST_MAG
+        tot = np.where(safe & np.isfinite(tot), tot, -np.inf)
+        i, j = np.unravel_index(np.argmax(tot), tot.shape)
         m = self.metadata
         return {
             "instrument": self.instrument, "method": self.method, "source": m["source"],
@@ -398,6 +401,7 @@ class ErrorTable:
             "fields": list(self.fields),
             "invalid_cells": int(m.get("invalid_cells", {}).get("count", 0)),
             "worst_total_ms": float(wc["total_ms"][i, j]),
+            "worst_region": "sky_sb - V >= 0 (the star outshines the sky)",
             "worst_at": {"vmag": float(self.vmag[i]), "sky_sb": float(self.sky_sb[j]),
                          "dv_kms": float(wc["dv_kms"][i, j])},
         }
