@@ -63,13 +63,14 @@ def row(name, result, lp):
             "bound": bound, "gap_bound": gap,
             "gap_lp": (lp - r.science) / lp if lp > 0 else float("nan"),
             "over_budget": m["over_budget_exposures"], "violations": violations,
-            "night_used": m["night_fraction_used"], "wall_s": r.wall_s}
+            "night_used": m["night_fraction_used"],
+            "phase1_s": r.details.get("phase1_s", float("nan")), "wall_s": r.wall_s}
 
 
 def show(title, rows):
     print(f"\n### {title}\n")
     cols = ["method", "status", "visits", "exposures", "priority_sum", "bound", "gap_bound",
-            "gap_lp", "over_budget", "violations", "night_used", "wall_s"]
+            "gap_lp", "over_budget", "violations", "night_used", "phase1_s", "wall_s"]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:
@@ -79,8 +80,8 @@ def show(title, rows):
             if isinstance(v, float):
                 if c in ("gap_bound", "gap_lp", "night_used"):
                     cells.append("-" if not np.isfinite(v) else f"{100 * v:.2f}%")
-                elif c == "wall_s":
-                    cells.append(f"{v:.1f}")
+                elif c in ("wall_s", "phase1_s"):
+                    cells.append("-" if not np.isfinite(v) else f"{v:.1f}")
                 else:
                     cells.append("-" if not np.isfinite(v) else f"{v:g}")
             else:
@@ -117,6 +118,9 @@ def main():
     rows = [row(f"CP-SAT compact {short:g} s", solve_cpsat(fixed, time_limit_s=short,
                                                            num_workers=args.workers), lp["bound"])]
     if not args.quick:
+        rows.append(row(f"CP-SAT default portfolio {short:g} s",
+                        solve_cpsat(fixed, time_limit_s=short, num_workers=args.workers,
+                                    subsolvers=None), lp["bound"]))
         rows.append(row(f"CP-SAT time-indexed {short:g} s",
                         solve_cpsat(fixed, time_limit_s=short, num_workers=args.workers,
                                     formulation="time-indexed"), lp["bound"]))
@@ -150,7 +154,8 @@ def main():
           "(bound - priority_sum) / bound for CP-SAT's bound and the LP bound; over_budget = "
           "exposures predicted over 0.10 m/s (synthetic field); violations = independent "
           "checker findings (budget, windows, overheads, spacing); night_used = shutter-open "
-          "fraction of the dark time.")
+          "fraction of the dark time; phase1_s = when CP-SAT's phase 1 (priority sum) ended, "
+          "proven or at its share of the limit; wall_s includes the tie-break phase.")
 
 
 if __name__ == "__main__":

@@ -3,10 +3,11 @@ time-indexed model, solved with HiGHS (scipy.optimize.linprog).
 
 Variables ``0 <= x[t, v, s] <= 1`` for every allowed visit start s (no thinning); constraints:
 ``sum_s x[t, v, s] <= 1`` per visit; ``sum x[t, v, s] <= 1`` over the visit intervals
-[s - lead, s + length) that contain each interval start point (interval cliques); for visits
+[s - lead_in, s + length) that contain each interval start point (interval cliques; lead_in =
+the least overhead that can precede a visit of the target, see model.Prepared); for visits
 after the first, ``sum_{s' <= s} x[t, v, s'] <= sum_{s' <= s - spacing} x[t, v-1, s']``
 (visit v cannot start before visit v-1 plus its spacing). Sequence-dependent slews are relaxed
-to their minimum (the settle time). Every schedule valid for the problem is feasible here, so
+to the smallest transition into each target. Every schedule valid for the problem is feasible here, so
 the optimum is an upper bound on the priority sum of any valid schedule (at any stride).
 """
 from __future__ import annotations
@@ -39,7 +40,7 @@ def lp_bound(problem: QueueProblem, *, time_limit_s: float = 60.0) -> dict:
                 "n_columns": 0}
     ct, cv, cs = (np.concatenate(a) for a in (cols_t, cols_v, cols_s))
     n = ct.size
-    a = cs - lead
+    a = cs - np.where(cv == 0, prep.lead_first[ct], prep.lead_in[ct])
     b = cs + prep.visit_slots[ct]
     points = np.unique(a)
     lo = np.searchsorted(points, a, side="left")

@@ -6,8 +6,9 @@ Default ``formulation="compact"``, one visit = one optional interval:
   ``s[t, v]`` whose domain is the list of allowed starts (every exposure of the visit
   observable and, with a hard budget, under budget; the visit and its preceding overhead inside
   the grid; optionally thinned to every ``stride``-th slot with window edges kept);
-* an optional interval ``[s - lead, s + length)`` per visit (lead = the overhead every visit
-  needs at least: the acquisition, or the settle time with slews), all in one NoOverlap;
+* an optional interval ``[s - lead_in, s + length)`` per visit (lead_in = the least overhead
+  that can precede a visit of the target: the acquisition, or with slews the smallest
+  transition into it), all in one NoOverlap;
 * ``p[t, v+1] => p[t, v]`` and ``s[t, v+1] >= s[t, v] + max(spacing, length + overhead)``
   (visits in order, spaced);
 * sequence-dependent slews: AddCircuit over the visits (node 0 is the depot; a skipped visit
@@ -386,7 +387,8 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
             key = (t, v)
             sv = model.new_int_var_from_domain(domain, f"s_{t}_{v}")
             p = model.new_bool_var(f"p_{t}_{v}")
-            intervals.append(model.new_optional_interval_var(sv - lead, lead + dur, sv + dur, p,
+            pre = int(prep.lead_first[t] if v == 0 else prep.lead_in[t])  # see Prepared
+            intervals.append(model.new_optional_interval_var(sv - pre, pre + dur, sv + dur, p,
                                                              f"i_{t}_{v}"))
             tie_tables[key] = tie_table  # the tie-break elements join the model in phase 2
             if soft:

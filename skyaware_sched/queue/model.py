@@ -19,6 +19,12 @@ class Prepared:
         between i and j over the times either could be observed (conservative for an alt-az
         mount whose slews change through the night).
     lead : int, slots before the first visit of the night (acquisition or settle).
+    lead_in : int (n,), the least overhead that can precede a visit of target i when it is not
+        the night's first: min over possible predecessors j of transition[j, i] (j = i
+        included: a later visit may follow an earlier one of the same target).
+    lead_first : int (n,), the same for a target's FIRST visit (j = i excluded). ``[s - lead_in, s + length)`` intervals of consecutive visits
+        never overlap, so they give a valid and tighter NoOverlap / LP relaxation (interval
+        starts may be negative: the first visit only needs ``lead``).
     visit_slots, spacing_slots : int (n,).
     tie : float (n, n_slots) in [0, 1], the tie-break cost of a visit starting there.
     penalty : float (n, n_slots) >= 0, soft-budget cost in priority units (0 if hard).
@@ -28,6 +34,8 @@ class Prepared:
     allowed: np.ndarray
     transition: np.ndarray
     lead: int
+    lead_in: np.ndarray
+    lead_first: np.ndarray
     visit_slots: np.ndarray
     spacing_slots: np.ndarray
     tie: np.ndarray
@@ -98,7 +106,17 @@ def prepare(problem: QueueProblem) -> Prepared:
     accumulated = np.where(mask, np.where(np.isfinite(vc), vc, 1e9), 0.0).sum(axis=2)
     if problem.contamination_ms is None:
         accumulated = np.zeros((n, m))
-    return Prepared(allowed=allowed, transition=transition, lead=lead,
+    if n:
+        incoming = transition.astype(float)
+        with_self = incoming.min(axis=0)
+        np.fill_diagonal(incoming, np.inf)  # a target's first visit never follows itself
+        others = incoming.min(axis=0)
+        lead_first = np.maximum(np.where(np.isfinite(others), others, lead), lead).astype(int)
+        lead_in = np.maximum(np.minimum(with_self, lead_first), lead).astype(int)
+    else:
+        lead_first = lead_in = np.zeros(0, dtype=int)
+    return Prepared(allowed=allowed, transition=transition, lead=lead, lead_in=lead_in,
+                    lead_first=lead_first,
                     visit_slots=problem.visit_slots, spacing_slots=problem.spacing_slots,
                     tie=tie_cost(problem), penalty=penalty, accumulated=accumulated)
 
