@@ -148,11 +148,11 @@ def test_target_explorer(table_dir):
     from skyaware_sched.targets import demo_targets
 
     demo = demo_targets()
+    start = at.selectbox(key="explorer_target").value
     first = at.caption[0].value
-    assert f"V = {demo.vmag[0]:.2f}" in first
-    n_charts = len(at.get("vega_lite_chart"))
-    assert n_charts >= 5  # tonight (2), semester (2), dv, error vs dv (2)
-    name = "bet Vir"
+    assert f"V = {demo.vmag[demo.index_of(start)]:.2f}" in first
+    assert len(at.get("vega_lite_chart")) >= 5  # tonight (2), semester (2), dv, vs dv (2)
+    name = "bet Vir" if start != "bet Vir" else "61 UMa"
     at.selectbox(key="explorer_target").set_value(name).run()
     assert not at.exception
     assert f"V = {demo.vmag[demo.index_of(name)]:.2f}" in at.caption[0].value

@@ -89,11 +89,18 @@ def shots_dir(tmp_path) -> Path:
     return path
 
 
-def wait_idle(page):
-    """Until Streamlit has finished the script run (its status widget disappears)."""
-    page.wait_for_timeout(300)
-    page.wait_for_selector('[data-testid="stStatusWidget"]', state="detached",
-                           timeout=TIMEOUT_MS)
+def wait_idle(page, timeout_ms: int = TIMEOUT_MS):
+    """Until Streamlit has finished the script run: no running-status widget, no stale
+    (greyed) element and no spinner, three polls in a row."""
+    quiet, waited = 0, 0
+    while quiet < 3:
+        busy = page.locator('[data-testid="stStatusWidget"], [data-stale="true"], '
+                            '[data-testid="stSpinner"]').count()
+        quiet = 0 if busy else quiet + 1
+        page.wait_for_timeout(300)
+        waited += 300
+        if waited > timeout_ms:
+            raise TimeoutError("the app did not finish its run")
 
 
 def set_night(page, year: int, month: int, day: int):
@@ -102,6 +109,9 @@ def set_night(page, year: int, month: int, day: int):
     page.get_by_role("spinbutton", name=f"year, {label}").click()
     page.keyboard.type(f"{year:04d}{month:02d}{day:02d}", delay=30)
     page.keyboard.press("Tab")
+    page.keyboard.press("Escape")  # close the calendar if it opened
+    page.get_by_role("heading", name=f"{year:04d}-{month:02d}-{day:02d}").first.wait_for(
+        timeout=TIMEOUT_MS)
     wait_idle(page)
 
 

@@ -10,6 +10,8 @@ import numpy as np
 import pandas as pd
 
 UTC_AXIS = alt.Axis(format="%H:%M", title="UTC")
+#: categorical colours that stay distinct (the default theme pairs light and dark shades)
+CATEGORIES = alt.Scale(scheme="category10")
 
 
 def utc(times) -> pd.DatetimeIndex:
@@ -144,7 +146,7 @@ def sky(times, names, sky_sb, *, title: str, ylabel: str = "V mag/arcsec^2",
     return alt.Chart(df, title=title).mark_line(strokeWidth=1.2).encode(
         x=alt.X("time:T", scale=alt.Scale(type="utc"), axis=UTC_AXIS),
         y=alt.Y("sb:Q", scale=alt.Scale(reverse=True, zero=False), title=ylabel),
-        color=alt.Color("target:N", title="target"),
+        color=alt.Color("target:N", title="target", scale=alt.Scale(scheme="tableau20")),
         strokeDash=alt.StrokeDash("part:N", title=None),
         tooltip=["target", "part", alt.Tooltip("time:T", format="%H:%M", title="UTC"),
                  alt.Tooltip("sb:Q", format=".2f")]).properties(height=300)
@@ -184,7 +186,7 @@ def contamination_vs_time(times, series: dict, budget_cm_s: float, *, title: str
     lines = alt.Chart(df).mark_line(point=alt.OverlayMarkDef(size=8)).encode(
         x=alt.X("time:T", scale=alt.Scale(type="utc"), axis=UTC_AXIS),
         y=alt.Y("cm_s:Q", scale=alt.Scale(type="log"), title="cm/s"),
-        color=alt.Color("quantity:N", title=None),
+        color=alt.Color("quantity:N", title=None, scale=CATEGORIES),
         tooltip=["quantity", alt.Tooltip("time:T", format="%H:%M", title="UTC"),
                  alt.Tooltip("cm_s:Q", format=".3g")])
     return alt.layer(lines, budget_rule(budget_cm_s), title=title).properties(height=300)

@@ -20,12 +20,15 @@ SEMESTER_HOURS = np.arange(0, 14)
 SKY_LEVELS = (17.0, 18.0, 19.0, 20.0, 21.0)
 
 
-def danger_band(table):
-    """(lo, hi) |dv| km/s of the worst-case band (skyaware_sched.feasibility), or None."""
+def danger_band(table, instrument: str):
+    """(lo, hi) |dv| km/s of the worst-case band (skyaware_sched.feasibility.danger_band, on
+    the instrument's uncorrected table when there is one), or None."""
     try:
         from skyaware_sched.feasibility import danger_band as band
     except ImportError:
         return None
+    uncorrected, _ = get_table(instrument, "none")
+    table = uncorrected if uncorrected is not None else table
     try:
         return tuple(float(x) for x in band(table))
     except Exception:  # noqa: BLE001 - a band is decoration, never a reason to fail
@@ -82,7 +85,22 @@ def render(inp: Inputs):
     if targets is None:
         return
     names = list(np.asarray(targets.names))
-    name = st.selectbox("Target", names, key="explorer_target")
+    table, reason = get_table(inp.instrument, inp.method)
+    plan = None
+    if table is not None:
+        try:
+            plan = plan_for(inp, targets, key, table)
+        except InputError as exc:
+            show_input_error(exc, what="plan")
+    # start on the queued star observable longest tonight, else the first star
+    default = 0
+    if plan is not None and len(plan.exposures):
+        fnames = list(np.asarray(plan.forecast.targets.names))
+        hours = {n: int(np.asarray(plan.forecast.observable)[fnames.index(n)].sum())
+                 for n in set(plan.exposures["target"]) if n in fnames}
+        best = max(sorted(hours), key=lambda n: hours[n])
+        default = names.index(best) if best in names else 0
+    name = st.selectbox("Target", names, index=default, key="explorer_target")
     i = names.index(name)
     target = targets[[i]]
     vmag = float(targets.vmag[i])
@@ -90,7 +108,6 @@ def render(inp: Inputs):
     st.caption(f"V = {vmag:.2f}; RV = " + (f"{rv:.2f} km/s" if np.isfinite(rv) else
                                            "unknown (worst case over dv is taken)")
                + f"; exposure {targets.exptime_s[i]:.0f} s")
-    table, reason = get_table(inp.instrument, inp.method)
     if table is None:
         st.warning(missing_table_message(inp.instrument, inp.method, reason))
     start, end = inp.semester
@@ -101,14 +118,8 @@ def render(inp: Inputs):
         ["Tonight", "Over the semester", "dv against date", "Error against dv"])
 
     with tab_tonight:
-        if table is not None:
-            try:
-                plan = plan_for(inp, targets, key, table)
-            except InputError as exc:
-                show_input_error(exc, what="plan")
-                plan = None
-            if plan is not None:
-                _tonight(inp, plan, name)
+        if plan is not None:
+            _tonight(inp, plan, name)
 
     with tab_semester:
         if table is not None:
@@ -120,12 +131,13 @@ def render(inp: Inputs):
 
     with tab_dv:
         nights, dv = semester_dv(key, name, target, start, end, inp.site)
-        band = danger_band(table) if table is not None else None
+        band = danger_band(table, inp.instrument) if table is not None else None
         _dv_chart(nights, dv, band, rv_known=bool(np.isfinite(rv)))
 
     with tab_table:
         if table is not None:
-            _error_vs_dv(inp, table, vmag, float(targets.exptime_s[i]), danger_band(table))
+            _error_vs_dv(inp, table, vmag, float(targets.exptime_s[i]),
+                         danger_band(table, inp.instrument))
 
 
 def _tonight(inp: Inputs, plan, name: str):
@@ -138,12 +150,15 @@ def _tonight(inp: Inputs, plan, name: str):
     obs = np.asarray(fc.observable[k])
     if not obs.any():
         st.info(f"{name} is not observable on the night of {inp.night} at {inp.site}.")
+        return
     st.altair_chart(charts.contamination_vs_time(
         fc.starts, {"|bias| + sigma": fc.total_ms[k], "|bias|": fc.bias_ms[k],
                     "sigma": fc.sigma_ms[k], "photon floor": fc.floor_ms[k]},
-        inp.budget_cm_s, title=f"{name}: predicted contamination tonight (observable "
-                               f"slots; red: budget)", observable=obs if obs.any() else None),
-        width="stretch")
+        inp.budget_cm_s, title=f"{name}: predicted contamination tonight while above the "
+                               f"horizon (red: budget)",
+        observable=np.asarray(fc.altitude_deg[k]) > 0), width="stretch")
+    st.caption(f"Observable (altitude, airmass, twilight and Moon limits) for "
+               f"{int(obs.sum())} of {obs.size} slot starts.")
     comps = {c: np.asarray(fc.arrays[f"sky_{c}_sb"][k]) for c in ("moon", "twilight", "zodiacal")
              if f"sky_{c}_sb" in fc.arrays}
     comps["total (incl. airglow)"] = np.asarray(fc.sky_total_sb[k])
@@ -154,7 +169,7 @@ def _tonight(inp: Inputs, plan, name: str):
     ).encode(x=alt.X("time:T", scale=alt.Scale(type="utc"), axis=charts.UTC_AXIS),
              y=alt.Y("sb:Q", scale=alt.Scale(reverse=True, zero=False),
                      title="V mag/arcsec^2"),
-             color=alt.Color("component:N", title=None)).properties(height=260),
+             color=alt.Color("component:N", title=None, scale=charts.CATEGORIES)).properties(height=260),
         width="stretch")
     ex = plan.exposures
     mine = ex[ex["target"] == name]
@@ -185,13 +200,16 @@ def _semester(inp: Inputs, nights, fc):
     if not ok.any():
         st.info("Never observable in this date range.")
         return
-    long = df.melt(id_vars=["night", "moon"], value_vars=["best", "median"],
-                   var_name="over the night's observable hours", value_name="cm_s")
+    df = df.rename(columns={"best": "best of the night", "median": "median of the night"})
+    long = df.melt(id_vars=["night", "moon"],
+                   value_vars=["best of the night", "median of the night"],
+                   var_name="statistic", value_name="cm_s")
     long = long[np.isfinite(long["cm_s"]) & (long["cm_s"] > 0)]
     pts = alt.Chart(long).mark_line(point=True).encode(
         x=alt.X("night:T", title="night (local date)"),
         y=alt.Y("cm_s:Q", scale=alt.Scale(type="log"), title="|bias| + sigma (cm/s)"),
-        color=alt.Color("over the night's observable hours:N"),
+        color=alt.Color("statistic:N", title="over the observable hours",
+                        scale=charts.CATEGORIES),
         tooltip=[alt.Tooltip("night:T"), alt.Tooltip("cm_s:Q", format=".3g"),
                  alt.Tooltip("moon:Q", format=".0%", title="Moon illuminated")])
     st.altair_chart(alt.layer(pts, charts.budget_rule(inp.budget_cm_s),
@@ -199,9 +217,11 @@ def _semester(inp: Inputs, nights, fc):
                                     "each night; red: budget)").properties(height=300),
                     width="stretch")
     moon = alt.Chart(df).mark_area(opacity=0.3, color="#1f77b4").encode(
-        x=alt.X("night:T", title=None), y=alt.Y("moon:Q", title="Moon illuminated",
-                                                axis=alt.Axis(format="%")))
-    st.altair_chart(moon.properties(height=90), width="stretch")
+        x=alt.X("night:T", title=None),
+        y=alt.Y("moon:Q", title="Moon lit", scale=alt.Scale(domain=[0, 1]),
+                axis=alt.Axis(format=".0%", values=[0, 0.5, 1])))
+    st.altair_chart(moon.properties(height=120, title="Moon illuminated fraction"),
+                    width="stretch")
     n_ok = int((df["hours_under_budget"] > 0).sum())
     st.caption(f"{n_ok} of {len(nights)} nights have an hourly sample observable and under "
                f"{inp.budget_cm_s:g} cm/s.")
@@ -225,7 +245,8 @@ def _dv_chart(nights, dv, band, *, rv_known: bool):
                 "worst case over every dv).")
         return
     layers.append(alt.Chart(df).mark_area(opacity=0.2).encode(
-        x="night:T", y="lo:Q", y2="hi:Q", color=alt.Color("source:N", title="contaminant")))
+        x="night:T", y="lo:Q", y2="hi:Q",
+        color=alt.Color("source:N", title="contaminant", scale=charts.CATEGORIES)))
     layers.append(alt.Chart(df).mark_line().encode(
         x=alt.X("night:T", title="night (local date; dv at local midnight)"),
         y=alt.Y("dv:Q", title="dv = v_contaminant - v_star (km/s)"),
@@ -247,7 +268,7 @@ def _error_vs_dv(inp: Inputs, table, vmag: float, exptime_s: float, band):
               for k, s in enumerate(sky)]
     df = pd.concat(frames)
     pos = df[df["total"] > 0]
-    sel = alt.Color("sky:N", title="solar sky (mag/arcsec^2)")
+    sel = alt.Color("sky:N", title="solar sky (mag/arcsec^2)", scale=charts.CATEGORIES)
     layers = []
     if band is not None:
         lo, hi = band

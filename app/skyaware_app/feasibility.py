@@ -103,7 +103,8 @@ def render(inp: Inputs):
         long["method"] = long["method"].str.replace("hours_under_budget_", "", regex=False)
         st.altair_chart(alt.Chart(long, title="Hours under budget this semester").mark_bar(
         ).encode(x=alt.X("hours:Q"), y=alt.Y("target:N", sort="-x", title=None),
-                 color="method:N", yOffset="method:N",
+                 color=alt.Color("method:N", scale=alt.Scale(scheme="category10")),
+                 yOffset="method:N",
                  tooltip=["target", "method", alt.Tooltip("hours:Q", format=".1f")]
                  ).properties(height=max(200, 14 * len(df) * max(1, len(hcols)) // 2)),
             width="stretch")

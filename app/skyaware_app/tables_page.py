@@ -95,13 +95,13 @@ def render(inp: Inputs):
     a.altair_chart(alt.Chart(df, title=f"Bias against dv (V = {vmag:g}, sky = {sky:g})")
                    .mark_line().encode(x=alt.X("dv:Q", title="dv (km/s)"),
                                        y=alt.Y("bias:Q", title="bias (cm/s)"),
-                                       color="method:N").properties(height=280),
+                                       color=alt.Color("method:N", scale=charts.CATEGORIES)).properties(height=280),
                    width="stretch")
     pos = df[df["total"] > 0]
     b.altair_chart(alt.layer(alt.Chart(pos).mark_line().encode(
         x=alt.X("dv:Q", title="dv (km/s)"),
         y=alt.Y("total:Q", scale=alt.Scale(type="log"), title="|bias| + sigma (cm/s)"),
-        color="method:N"), charts.budget_rule(budget),
+        color=alt.Color("method:N", scale=charts.CATEGORIES)), charts.budget_rule(budget),
         title="Contamination error against dv (red: budget)").properties(height=280),
         width="stretch")
     v = np.linspace(first.vmag[0], first.vmag[-1], 161)
@@ -113,7 +113,8 @@ def render(inp: Inputs):
     df = pd.concat(frames)
     worst = alt.Chart(df[df["worst"] > 0]).mark_line().encode(
         x=alt.X("vmag:Q", title="star V (mag)"),
-        y=alt.Y("worst:Q", scale=alt.Scale(type="log"), title="cm/s"), color="method:N")
+        y=alt.Y("worst:Q", scale=alt.Scale(type="log"), title="cm/s"),
+        color=alt.Color("method:N", scale=charts.CATEGORIES))
     floor = alt.Chart(df[df["method"] == df["method"].iloc[0]]).mark_line(
         strokeDash=[2, 2], color="gray").encode(x="vmag:Q", y="floor:Q")
     st.altair_chart(alt.layer(worst, floor, charts.budget_rule(budget),
