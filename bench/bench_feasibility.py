@@ -62,7 +62,7 @@ def main(argv=None):
     ap.add_argument("--nights", type=int, default=182)
     ap.add_argument("--start", default="2027-02-01")
     ap.add_argument("--step-min", type=float, default=10.0)
-    ap.add_argument("--chunk-size", type=int, default=64)
+    ap.add_argument("--chunk-size", type=int, default=32)
     ap.add_argument("--naive-nights", type=int, default=4,
                     help="nights of the naive loop actually timed (scaled to --nights)")
     ap.add_argument("--workers", type=int, default=1, help="local worker processes")
@@ -111,6 +111,10 @@ def main(argv=None):
           f"{p['target_slots_evaluated']:,} forecast after the altitude cut, "
           f"{len(tables)} methods, {args.workers} worker process(es))")
 
+    rss = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+              resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024.0
+    print(f"peak resident memory of a process: {rss:.0f} MB (chunks of {args.chunk_size} "
+          "targets)")
     if args.skip_naive:
         return 0
     k = min(args.naive_nights, args.nights)

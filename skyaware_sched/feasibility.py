@@ -427,7 +427,7 @@ def _requested(targets, requested_nights):
 def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start, end,
                        budget=10 * u.cm / u.s, step=10 * u.min, tables: dict | None = None,
                        methods=None, limits=None, requested_nights=None,
-                       chunk_size: int = 64, max_plots: int = 60, scheduler=None,
+                       chunk_size: int = 32, max_plots: int = 60, scheduler=None,
                        workers: int = 1, progress=None) -> FeasibilityResult:
     """Semester feasibility of ``targets`` (see the module docstring).
 
@@ -653,6 +653,7 @@ def _summarise(targets, grid, methods, tables, budget_ms, site, inst, obs_n, obs
         abs_hi = np.maximum(np.abs(lo), np.abs(hi))
         danger |= (abs_hi >= band[0]) & (abs_lo <= band[1])
     rv_known = np.asarray(targets.rv_known, bool)
+    danger[~rv_known] = False  # no RV: unknown (the forecast assumed the worst dv anyway)
 
     # minimum sky - V per method
     dm = {m: min_sky_minus_v(tables[m], targets.vmag, targets.exptime_s, budget_ms)
@@ -724,7 +725,8 @@ def _summarise(targets, grid, methods, tables, budget_ms, site, inst, obs_n, obs
     df["best_month"] = best_month
     df["worst_month"] = worst_month
     df["danger_nights"] = danger.sum(axis=1)
-    df["danger_windows"] = [_format_runs(_runs(danger[i], grid.nights)) for i in range(n_t)]
+    df["danger_windows"] = [_format_runs(_runs(danger[i], grid.nights)) if rv_known[i]
+                            else "unknown (no RV)" for i in range(n_t)]
     df["hours_requested"] = np.round(req_h, 3)
     df["dark_hours_needed"] = np.round(dark_needed, 3)
 

@@ -116,6 +116,9 @@ def test_zodiacal_light_costs_dark_hours(tmp_path, quiet_table):
     assert obs_dark["ecliptic"] > 10 and obs_dark["off"] > 10
     assert ub_dark["ecliptic"] < ub_dark["off"]
     assert ub_dark["ecliptic"] / obs_dark["ecliptic"] < ub_dark["off"] / obs_dark["off"] - 0.2
+    # no RV: no danger windows claimed, the reason says the worst dv was assumed
+    assert (df["danger_windows"] == "unknown (no RV)").all() and (df["danger_nights"] == 0).all()
+    assert df["reason"].str.contains("no catalogue RV").all()
 
 
 def test_danger_band_of_the_analytic_law(table):

@@ -23,7 +23,7 @@ def register(sub):
                    help="comma-separated correction methods (default: all the instrument has)")
     p.add_argument("--nights-per-target", type=float, default=None,
                    help="nights requested per target (default: n_inter_max column, else 1)")
-    p.add_argument("--chunk-size", type=int, default=64, help="targets per chunk (default 64)")
+    p.add_argument("--chunk-size", type=int, default=32, help="targets per chunk (default 32)")
     p.add_argument("--max-plots", type=int, default=60,
                    help="calendar plots for the first N targets (default 60)")
     p.add_argument("--workers", type=int, default=1,
