@@ -2,7 +2,7 @@
 
 Prints
 - the first render of the Tonight page in a fresh process (package imports, the IERS table,
-  the forecast of the demo list's 43 stars and the CP-SAT queue with the app's 2 s limit);
+  the forecast of the demo list's 43 stars and the CP-SAT queue with the app's 1.5 s limit);
 - for a 50-target list (the demo list plus 7 of its stars again, renamed, 1 h later in
   RA): the first plan, then a re-plan after a budget change and after a method change.
 
@@ -56,9 +56,10 @@ def main(argv=None):
     t_import = time.perf_counter() - t0
     at = AppTest.from_file(str(APP), default_timeout=300)
     at.session_state["night"] = night
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     at.run()
     first = time.perf_counter() - t
+    first_cpu = time.process_time() - c
     if at.exception:
         print(at.exception, file=sys.stderr)
         return 1
@@ -68,7 +69,8 @@ def main(argv=None):
           f"{os.cpu_count()} CPUs")
     print(f"  streamlit.testing import                          {t_import:6.2f} s")
     print(f"  first render, Tonight, 43 demo stars (cold)       {first:6.2f} s   "
-          f"({m.get('Exposures queued', '?')} exposures queued)")
+          f"({m.get('Exposures queued', '?')} exposures queued; CPU {first_cpu:.2f} s, of "
+          f"which CP-SAT's 2 workers run in parallel for its time limit)")
     if warn:
         print("  warning:", warn[0][:200])
         return 1
@@ -81,12 +83,12 @@ def main(argv=None):
     m = {x.label: x.value for x in at.metric}
     print(f"  first plan, 50 targets                            {t_50:6.2f} s   "
           f"({m.get('Exposures queued', '?')} exposures)")
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     at.sidebar.number_input(key="budget_cm_s").set_value(5.0).run()
-    t_b = time.perf_counter() - t
+    t_b, c_b = time.perf_counter() - t, time.process_time() - c
     m = {x.label: x.value for x in at.metric}
     print(f"  re-plan, 50 targets, budget 10 -> 5 cm/s          {t_b:6.2f} s   "
-          f"({m.get('Exposures queued', '?')} exposures)")
+          f"({m.get('Exposures queued', '?')} exposures; CPU {c_b:.2f} s)")
     from skyaware_sched.instruments import load_instrument
 
     methods = load_instrument(args.instrument).supported_methods

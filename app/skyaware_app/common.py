@@ -25,8 +25,9 @@ from skyaware_sched.errors import InputError
 
 #: upload size limit for target and epoch files (bytes)
 MAX_UPLOAD_BYTES = 2 * 1024 * 1024
-#: CP-SAT wall-clock limit used by the app (s); the CLI default is 30 s
-DEFAULT_TIME_LIMIT_S = 2.0
+#: CP-SAT wall-clock limit used by the app (s; the CLI default is 30 s). On the 50-target
+#: bench list CP-SAT proves the priority optimum within 1 s on three test nights (docs/app.md)
+DEFAULT_TIME_LIMIT_S = 1.5
 TABLE_DIR_ENV = "SKYAWARE_SCHED_TABLE_DIR"
 PACKAGED_ENV = "SKYAWARE_SCHED_PACKAGED_TABLES"
 PAGES = ("Tonight", "Target explorer", "Feasibility", "Tables", "Audit")
