@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
 import time
 
@@ -33,6 +34,7 @@ def main():
     if prof:
         prof.enable()
     t_all = time.perf_counter()
+    cpu_all = time.process_time()
     t = time.perf_counter()
     setup = get_setup(args.instrument)
     print(f"set-up (forward model, CCF operator, star covariances): {time.perf_counter() - t:.1f} s")
@@ -45,9 +47,14 @@ def main():
         grids[m] = simulate_grid(args.instrument, m, vmag, sky, dv)
         print(f"{m:<18} {vmag.size}x{sky.size}x{dv.size} cells: {time.perf_counter() - t:.1f} s")
     total = time.perf_counter() - t_all
+    cpu = time.process_time() - cpu_all
     n = vmag.size * sky.size * dv.size * len(METHODS)
-    print(f"TOTAL {total:.1f} s for {n} cell-methods ({total / n * 1e6:.0f} us each); "
-          f"target 120 s: {'OK' if total <= 120 else 'MISSED'}")
+    print(f"TOTAL wall {total:.1f} s, CPU {cpu:.1f} s (this process, all threads) for {n} "
+          f"cell-methods ({total / n * 1e6:.0f} us each); target 120 s wall: "
+          f"{'OK' if total <= 120 else 'MISSED'}")
+    if os.getloadavg()[0] > (os.cpu_count() or 1) + 0.5:
+        print(f"note: load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores during "
+              "the run (shared machine): wall time is inflated; CPU time is the cost")
     if prof:
         prof.disable()
         pstats.Stats(prof).sort_stats("cumtime").print_stats(15)
