@@ -394,6 +394,31 @@ def _geometry_subset(geo, idx):
     return out
 
 
+_BIAS_FREE: dict = {}
+#: a table whose |bias| stays below this everywhere on its grid has no bias to look up (m/s)
+NEGLIGIBLE_BIAS_MS = 1e-6
+
+
+def _negligible_bias(table) -> bool:
+    """True when ``table``'s |bias| < NEGLIGIBLE_BIAS_MS on every grid node and it has no
+    NaN cells (a correction that removes the bias). The per-component bias lookups are then
+    skipped: the bias is 0 to 1 um/s, and their UNSAFE flags are implied by the lookup at the
+    total solar sky (brighter than any component: SKY_BRIGHT and the flux-ratio limit)."""
+    hit = _BIAS_FREE.get(id(table))
+    if hit is not None and hit[0] is table:
+        return hit[1]
+    try:
+        arrays = table.arrays
+        ok = not any(np.isnan(np.asarray(a, dtype=float)).any() for a in arrays.values()) \
+            and bool(np.max(np.abs(table.grid_values()["bias_ms"])) < NEGLIGIBLE_BIAS_MS)
+    except (AttributeError, KeyError, TypeError, ValueError):
+        ok = False
+    if len(_BIAS_FREE) > 64:
+        _BIAS_FREE.clear()
+    _BIAS_FREE[id(table)] = (table, ok)
+    return ok
+
+
 def _lookup(table, needed, vmag, sky_sb, dv_kms, exptime_s, nonsolar_sb=None):
     """``table.lookup`` on full (n_t, n_grid) arrays, or only where ``needed`` (zeros else)."""
     if needed is None:
@@ -660,6 +685,7 @@ def _forecast_methods(targets, starts, site=None, *, instrument: str, tables: di
     for method, table in tables.items():
         airmass_ref, seeing_ref = reference_conditions(table, inst)
         inj_ref = _injection(inst.id, round(seeing_ref * airmass_ref ** 0.6, 2))
+        bias_free = _negligible_bias(table)
         vmag = np.asarray(targets.vmag, dtype=float)[:, None]
         v_eff = (vmag + site.extinction_v * (airmass_c - airmass_ref)
                  - 2.5 * np.log10(inj / inj_ref) - 2.5 * np.log10(conditions.transparency))
@@ -668,7 +694,7 @@ def _forecast_methods(targets, starts, site=None, *, instrument: str, tables: di
             """Per-grid-point bias and variance for a star RV offset (km/s, (n_t, 1))."""
             bias = np.zeros((n_t, n_grid))
             unsafe = np.zeros((n_t, n_grid), bool)
-            for c in solar_names:
+            for c in solar_names if not bias_free else ():
                 present = comp_sb[c] < _ABSENT_SB
                 if not present.any():
                     continue
