@@ -327,6 +327,8 @@ def _evaluate_chunk(targets, grid: NightGrid, lst_rad, phase_of_slot, site_id, i
         return np.stack([(mask & (phase_of_slot == p)[None, :]).sum(axis=1)
                          for p in range(len(PHASES))], axis=1).astype(np.int32)
 
+    out["any_feasible"] = np.any([f.any(axis=0) for f in feasible.values()], axis=0)
+    out["any_observable"] = observable.any(axis=0)
     out["observable_slots"] = per_night(observable)
     out["observable_phase"] = per_phase(observable)
     out["feasible_slots"] = {m: per_night(f) for m, f in feasible.items()}
@@ -530,7 +532,11 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
     plot_row = np.full(n_t, -1)
     plot_row[plotted] = np.arange(len(plotted))
     evaluated = 0
+    any_feasible = np.zeros(grid.n_slots, bool)
+    any_observable = np.zeros(grid.n_slots, bool)
     for idx, res in zip(chunks, results):
+        any_feasible |= res["any_feasible"]
+        any_observable |= res["any_observable"]
         obs_n[idx] = res["observable_slots"]
         obs_p[idx] = res["observable_phase"]
         evaluated += res["evaluated_slots"] * len(idx)
@@ -546,7 +552,7 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
 
     return _summarise(targets, grid, method_list, tables, budget_ms, site, inst, obs_n,
                       obs_p, feas_n, feas_p, illum_night, plotted, slot_tot, slot_obs,
-                      requested_nights, notes, evaluated)
+                      requested_nights, notes, evaluated, any_feasible, any_observable)
 
 
 _POOL_ARGS = None
@@ -607,7 +613,7 @@ def _run_chunks(targets, chunks, keep_all, args, scheduler, workers, progress):
 
 def _summarise(targets, grid, methods, tables, budget_ms, site, inst, obs_n, obs_p, feas_n,
                feas_p, illum_night, plotted, slot_tot, slot_obs, requested_nights, notes,
-               evaluated):
+               evaluated, any_feasible, any_observable):
     from . import velocity as vel
 
     h = grid.step_s / 3600.0
@@ -740,6 +746,9 @@ def _summarise(targets, grid, methods, tables, budget_ms, site, inst, obs_n, obs
         "night_hours": float(sum((s[-1] - s[0]).to_value(u.h) for s in grid.segments)),
         "hours_requested": float(req_h.sum()),
         "hours_under_budget_sum": float(hours_ub.sum()),
+        # telescope time: slots in which at least one target is observable / under budget
+        "telescope_hours_any_observable": float(any_observable.sum() * h),
+        "telescope_hours_any_under_budget": float(any_feasible.sum() * h),
         "hours_observable_sum": float(hours_obs.sum()),
         "targets_by_verdict": {v: int(np.sum(np.asarray(verdicts) == v))
                                for v in ("feasible", "at risk", "infeasible", "unobservable")},
@@ -929,6 +938,9 @@ def write_report(result: FeasibilityResult, out_dir, *, title: str | None = None
         f"- Hours requested (visits x exposure time x nights): {p['hours_requested']:.1f} h; "
         f"shortfall (requested beyond what each target has under budget): "
         f"{p['hours_shortfall']:.1f} h",
+        f"- Telescope hours with at least one target under budget: "
+        f"{p['telescope_hours_any_under_budget']:.0f} h (with one observable: "
+        f"{p['telescope_hours_any_observable']:.0f} h)",
         f"- Target-hours under budget (best method per target): "
         f"{p['hours_under_budget_sum']:.0f} h of {p['hours_observable_sum']:.0f} h observable",
         "- By method: " + ", ".join(f"{m} {v:.0f} h" for m, v in

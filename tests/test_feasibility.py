@@ -92,6 +92,14 @@ def test_sum_of_nightly_forecasts(table):
     # phases partition the observable hours
     phase_sum = sum(df[f"hours_observable_{p}"] for p in ("dark", "grey", "bright"))
     np.testing.assert_allclose(phase_sum, df["hours_observable"], atol=1e-3)
+    # telescope hours: the slots in which at least one target is under budget
+    step_slots = np.zeros(res.grid.n_slots, bool)
+    for k, night in enumerate(["2027-03-20", "2027-03-21", "2027-03-22", "2027-03-23"]):
+        fc = forecast_exposures(tg, night_slots(night, "kpno", step=10 * u.min), "kpno",
+                                table=table, budget=0.01 * u.m / u.s)
+        step_slots[res.grid.offsets[k]:res.grid.offsets[k + 1]] = fc.feasible.any(axis=0)
+    assert res.program["telescope_hours_any_under_budget"] == pytest.approx(
+        step_slots.sum() * step_h)
     # full Moon on 2027-03-22: these nights are bright
     assert df["hours_observable_bright"].sum() > 0.9 * df["hours_observable"].sum()
 
