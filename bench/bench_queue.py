@@ -133,8 +133,8 @@ def main():
     slews = build(args.targets, args.seed, args.night, Overheads.wiyn_like(),
                   args.contamination_scale)
     lp2 = lp_bound(slews)
-    print(f"\nLP bound (slews relaxed to the settle time): {lp2['bound']:.2f} "
-          f"in {lp2['wall_s']:.1f} s")
+    print(f"\nLP bound (slews relaxed to the least transition into each target): "
+          f"{lp2['bound']:.2f} in {lp2['wall_s']:.1f} s")
     rows = []
     for limit in (short, long):
         result = solve_cpsat(slews, time_limit_s=limit, num_workers=args.workers)

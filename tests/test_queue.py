@@ -69,6 +69,11 @@ def test_cpsat_solution_is_valid_and_beats_greedy():
     assert result.solver.science <= bound + 1e-6
     if result.solver.status == "OPTIMAL":
         assert result.solver.science_bound == pytest.approx(result.solver.science)
+    # exposure times: start on the slot grid, end one exposure time later
+    starts, ends = result.times()
+    slots = result.exposures["slot"].to_numpy()
+    assert np.allclose((starts - problem.start).to(u.s).value, slots * problem.slot_s, atol=1e-3)
+    assert np.allclose((ends - starts).to(u.s).value, result.exposures["exptime_s"], atol=1e-3)
     # no scheduled exposure is over the hard budget
     assert result.metrics["over_budget_exposures"] == 0
     assert (result.exposures["contamination_ms"] <= problem.budget.per_exposure_ms).all()

@@ -56,6 +56,13 @@ class QueueResult:
     solver: SolverReport
     metrics: dict
 
+    def times(self):
+        """(start, end) astropy ``Time`` arrays (UTC) of the exposures, in table order."""
+        from astropy.time import Time
+
+        return (Time(list(self.exposures["start_utc"]), scale="utc"),
+                Time(list(self.exposures["end_utc"]), scale="utc"))
+
     def to_dict(self) -> dict:
         """JSON-friendly: exposures, unscheduled, solver, metrics."""
         return {"exposures": self.exposures.to_dict(orient="records"),
