@@ -216,12 +216,9 @@ def _semester(inp: Inputs, nights, fc):
                               title="Predicted contamination against date (hourly samples of "
                                     "each night; red: budget)").properties(height=300),
                     width="stretch")
-    moon = alt.Chart(df).mark_area(opacity=0.3, color="#1f77b4").encode(
-        x=alt.X("night:T", title=None),
-        y=alt.Y("moon:Q", title="Moon lit", scale=alt.Scale(domain=[0, 1]),
-                axis=alt.Axis(format=".0%", values=[0, 0.5, 1])))
-    st.altair_chart(moon.properties(height=120, title="Moon illuminated fraction"),
-                    width="stretch")
+    st.caption("Moon illuminated fraction")
+    st.area_chart(df.set_index("night")[["moon"]], height=130, y_label="Moon lit",
+                  x_label="night (local date)")
     n_ok = int((df["hours_under_budget"] > 0).sum())
     st.caption(f"{n_ok} of {len(nights)} nights have an hourly sample observable and under "
                f"{inp.budget_cm_s:g} cm/s.")
