@@ -81,9 +81,22 @@ def test_cpsat_solution_is_valid_and_beats_greedy():
 
 def test_slew_model_solution_is_valid():
     problem, result = solved(slews=True)
+    assert result.solver.details["slew_formulation"] == "pairwise"
     assert result.solver.status in ("OPTIMAL", "FEASIBLE")
     assert check_result(result) == []  # slews recomputed with astropy at the real times
     assert result.solver.science >= solve_greedy(problem).solver.science - 1e-9
+    # the AddCircuit formulation of the same slews: valid, and the same proven optimum
+    circuit = solve_cpsat(problem, time_limit_s=20.0, slews="circuit")
+    assert circuit.solver.details["slew_formulation"] == "circuit"
+    assert check_result(circuit) == []
+    if result.solver.status == circuit.solver.status == "OPTIMAL":
+        assert circuit.solver.science == pytest.approx(result.solver.science)
+    # slews cost time: never more science than with only the settle time between visits
+    settle_only = problem.subset(np.arange(problem.n_targets))
+    settle_only.overheads = Overheads.fixed(problem.overheads.settle_s)
+    relaxed = solve_cpsat(settle_only, time_limit_s=20.0)
+    if relaxed.solver.status == "OPTIMAL":
+        assert result.solver.science <= relaxed.solver.science + 1e-9
 
 
 def _mutated(problem, visits):

@@ -11,8 +11,14 @@ Default ``formulation="compact"``, one visit = one optional interval:
   transition into it), all in one NoOverlap;
 * ``p[t, v+1] => p[t, v]`` and ``s[t, v+1] >= s[t, v] + max(spacing, length + overhead)``
   (visits in order, spaced);
-* sequence-dependent slews: AddCircuit over the visits (node 0 is the depot; a skipped visit
-  takes its self-loop); arc i -> j forces ``s_j >= s_i + length_i + transition[t_i, t_j]``
+* sequence-dependent slews, ``slews="pairwise"`` (default): for every pair of visits of
+  different targets that could come closer than a transition, a Boolean "a before b" with
+  ``a before b => s_b >= s_a + length_a + transition[t_a, t_b]`` and the converse (both
+  enforced only when both visits are present). Exact whenever no transition exceeds the
+  shortest visit plus twice the minimum overhead (then a visit in between always leaves
+  more than a transition): checked, else the circuit is used. ``slews="circuit"``:
+  AddCircuit over the visits (node 0 is the depot; a skipped visit takes its self-loop);
+  arc i -> j forces ``s_j >= s_i + length_i + transition[t_i, t_j]``
   with ``transition`` = settle + the worst slew between the two targets over the times either
   can be observed (conservative, so every schedule is valid at the real slew times); warm
   start from the fixed-overhead model with acquisition = the largest transition;
@@ -57,7 +63,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                 cliques: bool = True, hint: bool = True, log: bool = False,
                 formulation: str = "compact", tie_break_share: float = 0.2,
                 conservative_share: float = 0.25,
-                subsolvers: tuple | None = SUBSOLVERS) -> QueueResult:
+                subsolvers: tuple | None = SUBSOLVERS, slews: str = "pairwise") -> QueueResult:
     """Optimise the night with CP-SAT.
 
     time_limit_s : wall-clock limit (s), ``None`` for none.
@@ -75,6 +81,8 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     tie_break_share : fraction of the time limit kept for phase 2 (the tie-break).
     conservative_share : slews only: fraction of the time limit for the warm-start model.
     log : print CP-SAT's search log.
+    slews : sequence-dependent slews as "pairwise" disjunctions (default; used when exact, see
+        the module docstring, else "circuit") or "circuit" (AddCircuit over the visits).
     subsolvers : CP-SAT full-problem subsolvers for phase 1 (:data:`SUBSOLVERS`); ``None`` =
         CP-SAT's own default portfolio (always used for phase 2).
     """
@@ -104,7 +112,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                                 deterministic_time=deterministic_time, stride=stride, hint=hint,
                                 log=log, tie_break_share=tie_break_share, warm=warm,
                                 det_used=warm_details.get("deterministic_work", 0.0),
-                                subsolvers=subsolvers)
+                                subsolvers=subsolvers, slews=slews)
         result.solver.details.update(warm_details)
         return result
     if formulation != "time-indexed":
@@ -357,7 +365,7 @@ def _conservative_warm_start(problem, prep, *, time_limit_s, num_workers, seed,
 
 def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time_limit_s,
                    num_workers, seed, deterministic_time, stride, hint, log, tie_break_share,
-                   warm=None, det_used=0.0, subsolvers=SUBSOLVERS):
+                   warm=None, det_used=0.0, subsolvers=SUBSOLVERS, slews="circuit"):
     """Compact model: one optional interval per visit with a variable start whose domain is the
     visit's allowed starts; costs through AddElement; NoOverlap; AddCircuit for slews."""
     from ortools.sat.python import cp_model
@@ -412,7 +420,41 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
         model.add_no_overlap(intervals)
     n_arcs = 0
     arcs, node = [], {}
-    if problem.overheads.sequence_dependent and keys:
+    n_pairs = 0
+    use_pairs = False
+    if problem.overheads.sequence_dependent and keys and slews == "pairwise":
+        # exact only if no transition exceeds the shortest visit plus two overheads: then a
+        # visit k between i and j always leaves j more than transition[i, j] after i
+        shortest = min(int(prep.visit_slots[k[0]]) for k in keys)
+        use_pairs = int(prep.transition.max()) <= shortest + 2 * lead
+    if use_pairs:
+        lo = {k: int(useful_of[k[0]].min()) for k in keys}
+        hi = {k: int(useful_of[k[0]].max()) for k in keys}
+        t_max = int(prep.transition.max())
+        for ia, ka in enumerate(keys):
+            ta = ka[0]
+            for kb in keys[ia + 1:]:
+                tb = kb[0]
+                if ta == tb:
+                    continue  # same target: ordered and spaced above
+                # can the two come closer than a transition? (else NoOverlap is enough)
+                if (hi[ka] + int(prep.visit_slots[ta]) + t_max < lo[kb]
+                        or hi[kb] + int(prep.visit_slots[tb]) + t_max < lo[ka]):
+                    continue
+                need_ab = int(prep.transition[ta, tb]) > int(
+                    prep.lead_first[tb] if kb[1] == 0 else prep.lead_in[tb])
+                need_ba = int(prep.transition[tb, ta]) > int(
+                    prep.lead_first[ta] if ka[1] == 0 else prep.lead_in[ta])
+                if not (need_ab or need_ba):
+                    continue
+                before = model.new_bool_var(f"o_{ta}_{ka[1]}_{tb}_{kb[1]}")
+                both = [pres[ka], pres[kb]]
+                model.add(start[kb] >= start[ka] + int(prep.visit_slots[ta])
+                          + int(prep.transition[ta, tb])).only_enforce_if([before] + both)
+                model.add(start[ka] >= start[kb] + int(prep.visit_slots[tb])
+                          + int(prep.transition[tb, ta])).only_enforce_if([~before] + both)
+                n_pairs += 1
+    if problem.overheads.sequence_dependent and keys and not use_pairs:
         node = {key: i + 1 for i, key in enumerate(keys)}
         empty = model.new_bool_var("empty_night")
         arcs.append((0, 0, empty))
@@ -490,7 +532,7 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
     limit1 = None if time_limit_s is None else max(time_limit_s - build_s, 0.1) * share
     det1 = None if deterministic_time is None else deterministic_time * share
     model.maximize(science_expr)
-    solver, status, visits = run(limit1, det1, bool(arcs), subsolvers)
+    solver, status, visits = run(limit1, det1, bool(arcs) or use_pairs, subsolvers)
     phase1_s = time.perf_counter() - t_wall
     status_name = solver.status_name(status)
     solve_s = float(solver.wall_time)
@@ -535,7 +577,9 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
                "big_m": int(big_m), "priority_scale": PRIORITY_SCALE,
                "greedy_hint_priority_sum": float(sum(problem.priority[t] for t, _ in greedy)),
                "deterministic_work": work, "tie_break_share": tie_break_share,
-               "phase1_s": phase1_s,
+               "phase1_s": phase1_s, "slew_pairs": n_pairs,
+               "slew_formulation": ("pairwise" if use_pairs else "circuit")
+               if problem.overheads.sequence_dependent else None,
                "tie_break_cost": tie_cost_value}
     science_bound = bound / PRIORITY_SCALE if np.isfinite(bound) and not soft else float("nan")
     return _finish(problem, visits, status_name, objective, bound, science_bound, t_wall,
