@@ -46,7 +46,9 @@ def scipy_lookup(table, rgis, V, S, D):
         f = table.fields[name]
         scale = 10 ** (-0.4 * (f["star_flux_power"] * V + f["sky_flux_power"] * S))
         val = rgi(pts)
-        val = np.exp(val) * scale if f.get("interpolation") == "log" else val * scale
+        mode = f.get("interpolation", "linear")
+        power = {"linear": 1, "log_vmag_sky": 1, "sqrt_dv_log_vmag_sky": 2}[mode]
+        val = val ** power * scale
         if name == "bias_norm":
             bias = np.where(np.abs(D) > table.dv_kms[-1], 0.0, val)
         else:
@@ -98,8 +100,10 @@ def main(argv=None):
     t_scipy, c_scipy = best_of(lambda: scipy_lookup(table, rgis, V, S, D),
                                max(1, args.repeat // 2))
     ours = table.lookup(V, S, D)
-    _, _, ref_total = scipy_lookup(table, rgis, V, S, D)
-    rel = np.nanmax(np.abs(ours.total_ms - ref_total) / np.maximum(np.abs(ref_total), 1e-12))
+    ref_bias, ref_sigma, _ = scipy_lookup(table, rgis, V, S, D)
+    scale = np.nanmax(np.abs(ref_bias))
+    rel_b = np.nanmax(np.abs(ours.bias_ms - ref_bias)) / scale
+    rel_s = np.nanmedian(np.abs(ours.sigma_ms / ref_sigma - 1))
     shape = "x".join(str(s) for s in table.shape)
     print(f"table: {label}, grid {shape}, fields {list(table.fields)}")
     print(f"query: {n} random points (V 0-16, sky 14-24, dv -60..60 km/s)")
@@ -113,7 +117,10 @@ def main(argv=None):
               f"cpu {c * 1e3:7.1f} ms {n / c / 1e6:6.2f} M/s")
     print(f"speed-up over scipy   : {t_scipy / t_ours:6.1f} x (wall), "
           f"{c_scipy / c_ours:6.1f} x (cpu)")
-    print(f"max rel. difference of total_ms vs scipy: {rel:.2e} (float32 vs float64)")
+    print(f"bias vs scipy (same trilinear scheme): max difference {rel_b:.1e} of the largest "
+          f"bias (float32 vs float64)")
+    print(f"sigma vs scipy: median relative difference {rel_s:.1e} (scipy interpolates the "
+          f"stored variance fields trilinearly, the table in log across V and sky)")
 
 
 if __name__ == "__main__":
