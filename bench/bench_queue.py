@@ -8,11 +8,12 @@ TTP-like requests (priority 1-10, exposures of 5-20 min, 1-2 exposures a visit, 
 prediction) against the 0.10 m/s per-exposure budget.
 
 Scenarios: fixed 180 s acquisition per visit (CP-SAT 30 s), and sequence-dependent slews
-(WIYN-like: 1 deg/s per axis + 120 s settle; CP-SAT 30 s and 120 s), each beside the greedy
+(WIYN-like: 1 deg/s per axis + 120 s settle; CP-SAT pairwise 30 s and 120 s, AddCircuit
+30 s), each beside the greedy
 baselines and astroplan's PriorityScheduler on the same problem. Gaps are against CP-SAT's
 own proven bound and against the independent LP bound (bound.py, full resolution).
 
-    python bench/bench_queue.py            # ~5 min on 2 cores
+    python bench/bench_queue.py            # ~6 min on 2 cores
     python bench/bench_queue.py --quick    # 10 s limits, no time-indexed run
 """
 from __future__ import annotations
@@ -136,13 +137,15 @@ def main():
     print(f"\nLP bound (slews relaxed to the least transition into each target): "
           f"{lp2['bound']:.2f} in {lp2['wall_s']:.1f} s")
     rows = []
-    for limit in (short, long):
-        result = solve_cpsat(slews, time_limit_s=limit, num_workers=args.workers)
-        rows.append(row(f"CP-SAT circuit {limit:g} s", result, lp2["bound"]))
+    for limit, formulation in ((short, "pairwise"), (long, "pairwise"), (short, "circuit")):
+        result = solve_cpsat(slews, time_limit_s=limit, num_workers=args.workers,
+                             slews=formulation)
         d = result.solver.details
-        print(f"  {limit:g} s: warm start (fixed {d.get('warm_start_acquisition_s', 0):g} s "
-              f"acquisition) priority sum {d.get('warm_start_priority_sum')}, "
-              f"{d.get('arcs')} arcs, deterministic work {d.get('deterministic_work', 0):.1f}")
+        rows.append(row(f"CP-SAT {d.get('slew_formulation')} {limit:g} s", result, lp2["bound"]))
+        print(f"  {formulation} {limit:g} s: warm start (fixed "
+              f"{d.get('warm_start_acquisition_s', 0):g} s acquisition) priority sum "
+              f"{d.get('warm_start_priority_sum')}, {d.get('slew_pairs')} pairs, "
+              f"{d.get('arcs')} arcs")
     rows.append(row("greedy priority-first", solve_greedy(slews), lp2["bound"]))
     rows.append(row("greedy dispatch", solve_greedy(slews, rule="dispatch"), lp2["bound"]))
     rows.append(row("astroplan PriorityScheduler", solve_astroplan(slews, observer),
