@@ -20,9 +20,11 @@ SHIPPED = available_tables()
 NEID = "neid-hr"
 
 
-def test_neid_hr_ships_every_supported_method():
-    for method in load_instrument(NEID).supported_methods:
-        assert (NEID, method) in SHIPPED
+def test_every_instrument_ships_every_supported_method():
+    from skyaware_sched.instruments import instrument_ids
+    for inst in instrument_ids():
+        for method in load_instrument(inst).supported_methods:
+            assert (inst, method) in SHIPPED
 
 
 def test_index_lists_every_file_with_its_checksum():
