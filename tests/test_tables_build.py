@@ -146,3 +146,23 @@ def test_seeds_reach_every_chunk_the_same_way_locally_and_on_dask(monkeypatch):
     reseeded = BuildConfig({**cfg.data, "simulation": {**cfg.data["simulation"], "seed": 8}})
     other, _ = build_table(INSTRUMENT, "none", reseeded, max_workers=1)
     assert not np.array_equal(other["bias_norm"], local["bias_norm"])
+
+
+def test_exptime_and_nonsolar_rescaling_match_the_simulator(small_table):
+    """The variance laws in the file reproduce the simulator at another exposure time and
+    with a non-solar sky added (SimulationGrid.rescaled)."""
+    V, S = 8.0, 19.0
+    dv = np.array([-4.0, 0.5, 3.0, 6.0])
+    for t in (300.0, 3600.0):
+        direct = simulate_grid(INSTRUMENT, "none", np.array([V]), np.array([S]), dv,
+                               engine="fast", exptime_s=t)
+        res = small_table.lookup(V, S, dv, exptime_s=t)
+        assert np.allclose(res.sigma_ms, direct.sigma_ms[0, 0], rtol=1e-3)
+        assert np.allclose(res.floor_ms, direct.floor_ms[0, 0], rtol=1e-3)
+        assert np.allclose(res.bias_ms, direct.bias_ms[0, 0], rtol=1e-3)
+    grid = simulate_grid(INSTRUMENT, "none", np.array([V]), np.array([S]), dv, engine="fast")
+    ratio = 10 ** (-0.4 * (20.5 - S))
+    sigma_ref, floor_ref = grid.rescaled(600.0, nonsolar_ratio=ratio)
+    res = small_table.lookup(V, S, dv, exptime_s=600.0, nonsolar_sb=20.5)
+    assert np.allclose(res.sigma_ms, sigma_ref[0, 0], rtol=1e-3)
+    assert np.allclose(res.floor_ms, floor_ref[0, 0], rtol=1e-3)
