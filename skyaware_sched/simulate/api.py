@@ -43,8 +43,8 @@ _CACHE_SIZE = 4
 
 
 @dataclass
-class SimulationGrid:
-    """Simulator output on a (n_vmag, n_sky, n_dv) grid; m/s and (m/s)^2."""
+class _SimulationOutput:
+    """Fields shared by :class:`SimulationGrid` and :class:`SimulationResult`; m/s, (m/s)^2."""
 
     instrument: str
     method: str
@@ -68,6 +68,11 @@ class SimulationGrid:
         """|bias| + sigma, the quantity the budget applies to."""
         return np.abs(self.bias_ms) + self.sigma_ms
 
+
+@dataclass
+class SimulationGrid(_SimulationOutput):
+    """Simulator output on a (n_vmag, n_sky, n_dv) grid; m/s and (m/s)^2."""
+
     def worst_over_dv(self, quantity: str = "contamination_ms"):
         """(values, dv_kms) of the maximum of |quantity| over dv, shaped (n_vmag, n_sky)."""
         q = np.abs(getattr(self, quantity))
@@ -87,29 +92,8 @@ class SimulationGrid:
 
 
 @dataclass
-class SimulationResult:
-    """One (vmag, sky_sb) and a dv array (what the CLI prints)."""
-
-    instrument: str
-    method: str
-    engine: str
-    vmag: float
-    sky_sb: float
-    dv_kms: np.ndarray
-    bias_ms: np.ndarray
-    sigma_ms: np.ndarray
-    floor_ms: np.ndarray
-    full_ms: np.ndarray
-    var_sky_photon_ms2: np.ndarray
-    var_read_ms2: np.ndarray
-    var_star_ms2: np.ndarray
-    metadata: dict = field(default_factory=dict)
-    bias_se_ms: np.ndarray | None = None
-    sigma_se_ms: np.ndarray | None = None
-
-    @property
-    def contamination_ms(self) -> np.ndarray:
-        return np.abs(self.bias_ms) + self.sigma_ms
+class SimulationResult(_SimulationOutput):
+    """One (vmag, sky_sb) and a dv array (what the CLI prints); vmag and sky_sb are floats."""
 
     @property
     def worst(self) -> dict:
