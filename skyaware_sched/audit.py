@@ -101,6 +101,7 @@ import pandas as pd
 from astropy.time import Time
 
 from .errors import InputError
+from .targets import MISSING_CELLS, parse_number as _cell_number
 
 __all__ = ["EpochTable", "AuditResult", "read_epochs", "audit_epochs", "write_report",
            "plot_target", "bjd_tdb_to_utc", "weighted_rms", "FLAGS", "EPOCH_COLUMN_ALIASES"]
@@ -156,7 +157,8 @@ for _canon, _aliases in EPOCH_COLUMN_ALIASES.items():
     for _label in (_canon,) + _aliases:
         _ALIAS[_fold(_label)] = _canon
 
-_MISSING = {"", "nan", "none", "null", "na", "n/a", "--"}
+# a cell that is empty or says NaN/none/... is missing (the target reader's convention)
+_MISSING = MISSING_CELLS
 
 
 # ----------------------------------------------------------------------------- reading
@@ -174,23 +176,6 @@ class EpochTable:
 
     def __len__(self):
         return len(self.frame)
-
-
-def _cell_number(value, file, row, col, *, what, required=False):
-    text = str(value).strip()
-    if text.lower() in _MISSING:
-        if required:
-            raise InputError(f"missing value; expected {what}", file=file, row=row, field=col)
-        return math.nan
-    try:
-        x = float(text)
-    except ValueError:
-        raise InputError(f"expected {what}, got {text!r}", file=file, row=row,
-                         field=col) from None
-    if not math.isfinite(x):
-        raise InputError(f"expected a finite value ({what}), got {text!r}", file=file,
-                         row=row, field=col)
-    return x
 
 
 def _unit_scale(units, label, target_unit, file):

@@ -280,10 +280,15 @@ def _map_columns(df: pd.DataFrame, file) -> dict[str, str]:
     return mapping
 
 
-_MISSING = {"", "nan", "none", "null", "na", "n/a", "--", "-"}
+MISSING_CELLS = {"", "nan", "none", "null", "na", "n/a", "--", "-"}
+_MISSING = MISSING_CELLS
 
 
-def _number(value: str, file, row, field, *, required=False, what="a number"):
+def parse_number(value: str, file, row, field, *, required=False, what="a number"):
+    """A finite float from a table cell; NaN for a missing cell unless ``required``.
+
+    Raises InputError naming file, row and field (also used by the audit's epoch reader).
+    """
     text = str(value).strip()
     if text.lower() in _MISSING:
         if required:
@@ -400,48 +405,48 @@ def _build(raw: pd.DataFrame, units: dict, file: str) -> TargetList:
         seen_names[name] = r
         ra = _angle(cell("ra", i), file, r, f("ra"), ra_unit, True)
         dec = _angle(cell("dec", i), file, r, f("dec"), dec_unit, False)
-        vmag = _number(cell("vmag", i), file, r, f("vmag"), what="a V magnitude")
+        vmag = parse_number(cell("vmag", i), file, r, f("vmag"), what="a V magnitude")
         if math.isfinite(vmag) and not VMAG_RANGE[0] <= vmag <= VMAG_RANGE[1]:
             raise InputError(f"V = {vmag:g} outside {VMAG_RANGE[0]:g}-{VMAG_RANGE[1]:g} mag",
                              file=file, row=r, field=f("vmag"))
-        pmra = _number(cell("pmra", i), file, r, f("pmra"), what="mas/yr") * scales["pmra"]
-        pmdec = _number(cell("pmdec", i), file, r, f("pmdec"), what="mas/yr") * scales["pmdec"]
+        pmra = parse_number(cell("pmra", i), file, r, f("pmra"), what="mas/yr") * scales["pmra"]
+        pmdec = parse_number(cell("pmdec", i), file, r, f("pmdec"), what="mas/yr") * scales["pmdec"]
         for val, key in ((pmra, "pmra"), (pmdec, "pmdec")):
             if math.isfinite(val) and abs(val) > 20000.0:
                 raise InputError(f"proper motion {val:g} mas/yr beyond +/-20000 (Barnard's "
                                  "star has 10400)", file=file, row=r, field=f(key))
-        plx = _number(cell("parallax", i), file, r, f("parallax"), what="a parallax in mas")
+        plx = parse_number(cell("parallax", i), file, r, f("parallax"), what="a parallax in mas")
         plx *= scales["parallax"]
         if math.isfinite(plx) and not 0.0 <= plx <= 800.0:
             raise InputError(f"parallax {plx:g} mas outside 0-800 (Proxima has 768)",
                              file=file, row=r, field=f("parallax"))
-        rv = _number(cell("rv_kms", i), file, r, f("rv_kms"), what="an RV in km/s")
+        rv = parse_number(cell("rv_kms", i), file, r, f("rv_kms"), what="an RV in km/s")
         rv *= scales["rv_kms"]
         if math.isfinite(rv) and abs(rv) > RV_LIMIT_KMS:
             raise InputError(f"RV {rv:g} km/s beyond +/-{RV_LIMIT_KMS:g} km/s", file=file,
                              row=r, field=f("rv_kms"))
-        rv_err = _number(cell("rv_err_kms", i), file, r, f("rv_err_kms"), what="km/s")
+        rv_err = parse_number(cell("rv_err_kms", i), file, r, f("rv_err_kms"), what="km/s")
         rv_err *= scales["rv_err_kms"]
         if math.isfinite(rv_err) and not 0.0 <= rv_err <= RV_LIMIT_KMS:
             raise InputError(f"RV uncertainty {rv_err:g} km/s outside 0-{RV_LIMIT_KMS:g}",
                              file=file, row=r, field=f("rv_err_kms"))
         epoch = _epoch(cell("epoch", i), file, r, f("epoch"))
-        exptime = _number(cell("exptime_s", i), file, r, f("exptime_s"), what="seconds")
+        exptime = parse_number(cell("exptime_s", i), file, r, f("exptime_s"), what="seconds")
         exptime = DEFAULT_EXPTIME_S if math.isnan(exptime) else exptime * scales["exptime_s"]
         if not 0.0 < exptime <= 86400.0:
             raise InputError(f"exposure time {exptime:g} s outside (0, 86400]", file=file,
                              row=r, field=f("exptime_s"))
-        prio = _number(cell("priority", i), file, r, f("priority"), what="a positive number")
+        prio = parse_number(cell("priority", i), file, r, f("priority"), what="a positive number")
         prio = 1.0 if math.isnan(prio) else prio
         if prio <= 0:
             raise InputError(f"priority {prio:g}: expected a positive number (larger = more "
                              "important)", file=file, row=r, field=f("priority"))
-        visits = _number(cell("visits", i), file, r, f("visits"), what="an integer >= 1")
+        visits = parse_number(cell("visits", i), file, r, f("visits"), what="an integer >= 1")
         visits = 1.0 if math.isnan(visits) else visits
         if visits < 1 or visits != int(visits):
             raise InputError(f"visits {visits:g}: expected an integer >= 1", file=file, row=r,
                              field=f("visits"))
-        sep = _number(cell("min_separation_h", i), file, r, f("min_separation_h"),
+        sep = parse_number(cell("min_separation_h", i), file, r, f("min_separation_h"),
                       what="hours")
         sep = 0.0 if math.isnan(sep) else sep * scales["min_separation_h"]
         if not 0.0 <= sep <= 24.0 * 366:
