@@ -170,16 +170,8 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         _add_hints(model, x, presence, greedy)
 
     solver = cp_model.CpSolver()
-    params = solver.parameters
-    params.num_workers = int(num_workers)
-    params.random_seed = int(seed)
-    params.log_search_progress = bool(log)
-    if time_limit_s is not None:
-        params.max_time_in_seconds = float(time_limit_s)
-    if deterministic_time is not None:
-        params.max_deterministic_time = float(deterministic_time)
-        if num_workers > 1:
-            params.interleave_search = True
+    _set_params(solver, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
+                deterministic_time=deterministic_time, log=log, subsolvers=())
     build_s = time.perf_counter() - t_wall
     status = solver.solve(model)
     status_name = solver.status_name(status)
@@ -249,8 +241,6 @@ def _add_clique_cuts(model, x, prep, lead) -> int:
 
 def _add_circuit(model, x, presence, start_expr, prep, problem) -> int:
     """AddCircuit over visit nodes with sequence-dependent transitions; returns arc count."""
-    from ortools.sat.python import cp_model
-
     keys = list(x)
     node = {key: i + 1 for i, key in enumerate(keys)}
     n_slots = problem.n_slots
