@@ -627,10 +627,13 @@ def _forecast_methods(targets, starts, site=None, *, instrument: str, tables: di
     # RV offsets searched for the worst case: known RV -> {-err, 0, +err}; unknown RV ->
     # the star's velocity anywhere within +/- UNKNOWN_RV_SPAN_KMS of the brightest
     # contaminant (dv_nominal is NaN-filled with 0 for those, i.e. v_star := v_c).
-    offsets = [np.where(rv_known, k * rv_err, np.nan)[:, None] for k in (-1.0, 0.0, 1.0)]
+    # Each entry: (offset, rows it is looked up for; None = every target). The span is
+    # looked up only for the targets without RV (zeros elsewhere never win the maximum).
+    offsets = [(np.where(rv_known, k * rv_err, np.nan)[:, None], None) for k in (-1.0, 0.0, 1.0)]
     if not rv_known.all():
         span = np.arange(-UNKNOWN_RV_SPAN_KMS, UNKNOWN_RV_SPAN_KMS + 1e-9, 0.5)
-        offsets += [np.where(rv_known, 0.0, d)[:, None] for d in span]
+        unknown_rows = np.broadcast_to(~rv_known[:, None], (n_t, n_grid))
+        offsets += [(np.where(rv_known, 0.0, d)[:, None], unknown_rows) for d in span]
         for c in solar_names:  # unknown RV: put the star on the contaminant's velocity
             dv_nominal[c] = np.where(rv_known[:, None], dv_nominal[c], v_c[c] - v_c[solar_names[0]])
 
@@ -690,8 +693,11 @@ def _forecast_methods(targets, starts, site=None, *, instrument: str, tables: di
         v_eff = (vmag + site.extinction_v * (airmass_c - airmass_ref)
                  - 2.5 * np.log10(inj / inj_ref) - 2.5 * np.log10(conditions.transparency))
 
-        def lookups(offset_kms):
-            """Per-grid-point bias and variance for a star RV offset (km/s, (n_t, 1))."""
+        def lookups(offset_kms, rows):
+            """Per-grid-point bias and variance for a star RV offset (km/s, (n_t, 1)),
+            computed where ``needed`` and ``rows`` allow (zeros elsewhere)."""
+            needed_here = rows if needed is None else (needed if rows is None
+                                                       else needed & rows)
             bias = np.zeros((n_t, n_grid))
             unsafe = np.zeros((n_t, n_grid), bool)
             for c in solar_names if not bias_free else ():
@@ -701,7 +707,7 @@ def _forecast_methods(targets, starts, site=None, *, instrument: str, tables: di
                 dv = np.where(np.isfinite(dv_nominal[c]), dv_nominal[c], 0.0) - offset_kms
                 # only where the component is present (the Moon is up half the time,
                 # twilight only at the ends of the night); zero elsewhere, as before
-                where = present if needed is None else (present & needed)
+                where = present if needed_here is None else (present & needed_here)
                 res = _lookup(table, where, v_eff, np.where(present, comp_sb[c], 25.0), dv,
                               texp_g)
                 bias += np.where(present, res.bias_ms, 0.0)
@@ -710,16 +716,16 @@ def _forecast_methods(targets, starts, site=None, *, instrument: str, tables: di
                                                   dv_nominal[c], 0.0)
                                          for c in solar_names]) - offset_kms
             any_solar = solar_sb < _ABSENT_SB
-            res = _lookup(table, needed, v_eff, np.where(any_solar, solar_sb, _ABSENT_SB),
+            res = _lookup(table, needed_here, v_eff, np.where(any_solar, solar_sb, _ABSENT_SB),
                           dv_b, texp_g, nonsolar_sb=nonsolar_sb)
             var = np.asarray(res.sigma_ms, float) ** 2
             unsafe |= any_solar & ((res.flags & 32) > 0)
             return bias, var, unsafe, np.asarray(res.floor_ms, float)
 
         best = None
-        for off in offsets:
+        for off, rows in offsets:
             off = np.where(np.isfinite(off), off, 0.0)
-            bias_g, var_g, unsafe_g, floor_g = lookups(off)
+            bias_g, var_g, unsafe_g, floor_g = lookups(off, rows)
             bias = sg.mean(bias_g)
             sigma = np.sqrt(np.maximum(sg.mean(var_g), 0.0))
             total = np.abs(bias) + sigma

@@ -213,3 +213,20 @@ def test_per_slot_seeing_equals_separate_calls(targets, slots, table):
     assert np.all(bad.vmag_eff > good.vmag_eff)  # worse seeing, less light in the fibre
     with pytest.raises(InputError, match="seeing"):
         Conditions(seeing_arcsec=[0.8, 20.0])
+
+
+def test_mixed_list_known_rows_unchanged(tmp_path, targets, slots, table):
+    """A target without RV in the list does not change the known-RV targets' forecast."""
+    df = targets.table[["name", "ra", "dec", "vmag", "pmra", "pmdec", "parallax", "epoch",
+                        "rv_kms"]].copy()
+    df.loc[df.index[0], "rv_kms"] = np.nan
+    path = tmp_path / "mixed.csv"
+    df.to_csv(path, index=False)
+    mixed = read_targets(path)
+    assert mixed.rv_known.sum() == len(mixed) - 1
+    both = forecast_exposures(mixed, slots, "kpno", table=table, exptime_s=600.0)
+    known = forecast_exposures(mixed[1:], slots, "kpno", table=table, exptime_s=600.0)
+    np.testing.assert_allclose(both.total_ms[1:], known.total_ms, rtol=1e-6)
+    np.testing.assert_allclose(both.bias_ms[1:], known.bias_ms, rtol=1e-6, atol=1e-9)
+    alone = forecast_exposures(mixed[:1], slots, "kpno", table=table, exptime_s=600.0)
+    np.testing.assert_allclose(both.total_ms[:1], alone.total_ms, rtol=1e-6)
