@@ -71,7 +71,8 @@ def test_box_ccf_matches_iccf_drs_implementation():
     spec = _spectrum(wave)
     rv = np.arange(-10, 10.01, 0.5)
     # both use the classical Doppler factor 1 + v/c
-    op = CCFOperator(wave, velocities_kms=rv, weight_power=2.0, mask_width_kms=0.5)
+    op = CCFOperator(wave, velocities_kms=rv, weight_power=2.0, mask_width_kms=0.5,
+                     line_range_kms=0.0)   # lines chosen by the grid alone, as the DRS does
     ours = op(spec)
     dll = np.gradient(wave[0])
     mask = np.zeros(MASK.wave_air.size, dtype=[("lambda", float), ("contrast", float)])

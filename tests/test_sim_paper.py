@@ -15,7 +15,7 @@ import pytest
 
 from skyaware_sched.simulate import simulate_grid
 from skyaware_sched.simulate.api import get_setup
-from skyaware_sched.simulate.ccf import C_KMS, CCFOperator, fit_gaussian
+from skyaware_sched.simulate.ccf import C_KMS, CCFOperator, fit_gaussian, pipeline_operator
 from skyaware_sched.simulate.engines import fast_grid, montecarlo_cell, montecarlo_stats
 
 V = np.arange(6.0, 12.01, 0.5)
@@ -49,32 +49,43 @@ def _shift(rv0_kms, rv1_kms):
 
 def test_noiseless_injection_recovery(setup):
     """Star spectrum shifted at high resolution before convolution and binning (forward
-    model), recovered against the unshifted one with the CCF grid centred on the expected
-    RV. Paper: < 1e-4 cm/s. Ours: ~1e-3 cm/s at 1 m/s and ~2 cm/s at 1 km/s, limited by
-    the templates' shift accuracy and pixelisation (docs/simulation.md); the CCF + fit
-    alone are exact (next test)."""
+    model), recovered against the unshifted one with the same pipeline (the simulator's CCF
+    operator on a grid moved to the expected RV). Paper: < 1e-4 cm/s."""
     fm = setup.fm
     f0 = fit_gaussian(setup.v, setup.a)
-    errors = {}
     for rv_ms in (1.0, 1000.0):
         r = rv_ms / 1000.0
         moved = setup.v + r + setup.v * r / C_KMS   # D(v') = D(v) D(r), D = 1 + v/c
-        op = CCFOperator(fm.wave, velocities_kms=moved, center_kms=r)
+        op = pipeline_operator(fm.wave, fm.star_continuum, velocities_kms=moved, center_kms=r)
+        assert op.lines_used == setup.op.lines_used
         f1 = fit_gaussian(moved, op(fm.star_shifted_template(rv_ms)), center_kms=r)
-        errors[rv_ms] = abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5   # cm/s
-    assert errors[1.0] < 5e-3
-    assert errors[1000.0] < 5.0
+        assert abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5 < 1e-4   # cm/s
+
+
+def test_box_scheme_on_electron_counts_misses_injection(setup):
+    """Why the pipeline normalises: the DRS-like box CCF of e- counts lets the lines slide
+    along the blaze, which changes their weights (docs/simulation.md section 3)."""
+    fm = setup.fm
+    op0 = CCFOperator(fm.wave)
+    f0 = fit_gaussian(op0.velocities_kms, op0(fm.star_template()))
+    moved = op0.velocities_kms + 1.0 + op0.velocities_kms / C_KMS
+    op = CCFOperator(fm.wave, velocities_kms=moved, center_kms=1.0)
+    f1 = fit_gaussian(moved, op(fm.star_shifted_template(1000.0)), center_kms=1.0)
+    assert 0.3 < abs(_shift(f0.rv_kms, f1.rv_kms) - 1.0) * 1e5 < 10.0   # cm/s
 
 
 def test_algorithmic_error_of_ccf_and_fit(setup):
     """Shifting the wavelength solution instead (same pixels, same flux) the CCF + Gaussian
-    fit recover 1 m/s and 1 km/s to < 1e-4 cm/s (the paper's algorithmic-error check)."""
+    fit recover 1 m/s and 1 km/s to < 1e-4 cm/s (the paper's algorithmic-error check). The
+    e- counts are used unnormalised here (the pixels do not move, so neither does the blaze),
+    and the line set is chosen by the grid alone (it moves with the wavelength solution)."""
     fm = setup.fm
-    f0 = fit_gaussian(setup.v, setup.a)
+    f0 = fit_gaussian(setup.v, pipeline_operator(fm.wave, line_range_kms=0.0)(setup.star_t))
     for rv_ms in (1.0, 1000.0):
         r = rv_ms / 1000.0
         moved = setup.v + r + setup.v * r / C_KMS
-        op = CCFOperator(fm.wave * (1 + r / C_KMS), velocities_kms=moved, center_kms=r)
+        op = pipeline_operator(fm.wave * (1 + r / C_KMS), velocities_kms=moved, center_kms=r,
+                               line_range_kms=0.0)
         f1 = fit_gaussian(moved, op(setup.star_t), center_kms=r)
         assert abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5 < 1e-4
 

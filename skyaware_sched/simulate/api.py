@@ -36,6 +36,7 @@ import numpy as np
 
 from ..errors import InputError
 from .corrections import METHODS, check_method
+from .ccf import PIPELINE_SCHEME
 from .engines import ENGINES, Setup, fast_grid, montecarlo_grid
 
 _SETUP_CACHE: dict = {}
@@ -131,7 +132,7 @@ def _finite_array(x, name, lo, hi):
 
 def get_setup(instrument="neid-hr", *, forward_model=None, spectrum=None, airmass=1.0,
               seeing_arcsec=None, sky_fibre_throughput_ratio=None, sky_fibre_star_leak=0.0,
-              sky_sed_slope=0.0, scheme="box") -> Setup:
+              sky_sed_slope=0.0, scheme=PIPELINE_SCHEME) -> Setup:
     """A cached :class:`~.engines.Setup` (forward model + CCF operator + covariances)."""
     if forward_model is not None:
         key = ("fm", id(forward_model), scheme)
@@ -180,6 +181,7 @@ def _metadata(setup: Setup, method, engine, exptime_s, realizations, seed):
         "_floor_terms": (ph, rd, tf),
         "ccf": {"mask": setup.op.mask.source, "mask_width_kms": setup.op.mask_width_kms,
                 "weight": f"contrast^{setup.op.weight_power:g}", "scheme": setup.op.scheme,
+                "normalised": setup.op.continuum is not None,
                 "step_kms": float(setup.v[1] - setup.v[0]),
                 "grid_kms": [float(setup.v[0]), float(setup.v[-1])],
                 "fit_window_kms": 20.0, "lines_used": int(setup.op.lines_used),

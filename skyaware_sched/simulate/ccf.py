@@ -42,6 +42,18 @@ DEFAULT_MASK_WIDTH_KMS = 0.5
 DEFAULT_STEP_KMS = 0.25
 #: Half-width of the Gaussian fit window around the expected peak, km/s (Roy et al. 2020).
 FIT_HALF_WIDTH_KMS = 20.0
+#: The simulator's RV pipeline (docs/simulation.md section 3): the CCF of the continuum-
+#: normalised spectrum with fixed line weights, the interpolated scheme and a 0.5 km/s step
+#: (the ESPRESSO DRS step). Together they recover a shift injected before convolution and
+#: binning to < 1e-4 cm/s (tests/test_sim_paper.py); the DRS-like box scheme on e- counts
+#: misses by ~2 cm/s at 1 km/s, the lines sliding along the blaze.
+PIPELINE_SCHEME = "interpolated"
+PIPELINE_STEP_KMS = 0.5
+#: A line enters an order only if its box stays inside the order for every velocity within
+#: +/- this range (km/s) and the CCF grid: the line set is a property of the pipeline, not
+#: of the grid, so a grid moved by a small shift keeps the same lines (the default grid is
+#: +/-25 km/s).
+DEFAULT_LINE_RANGE_KMS = 30.0
 
 
 def doppler_factor(v_kms):
@@ -102,6 +114,19 @@ def velocity_grid(center_kms: float = 0.0, half_width_kms: float = 25.0,
     return center_kms + step_kms * np.arange(-n, n + 1)
 
 
+def pipeline_operator(wave, continuum=None, *, center_kms: float = 0.0, velocities_kms=None,
+                      scheme: str = PIPELINE_SCHEME, step_kms: float = PIPELINE_STEP_KMS,
+                      **kwargs) -> "CCFOperator":
+    """The simulator's CCF operator: :data:`PIPELINE_SCHEME`, a +/-25 km/s grid of
+    :data:`PIPELINE_STEP_KMS` around ``center_kms`` (unless ``velocities_kms`` is given), and
+    the CCF of the spectrum normalised by ``continuum`` (the noiseless star continuum, e-)
+    with fixed line weights."""
+    if velocities_kms is None:
+        velocities_kms = velocity_grid(center_kms, step_kms=step_kms)
+    return CCFOperator(wave, velocities_kms=velocities_kms, center_kms=center_kms,
+                       scheme=scheme, continuum=continuum, **kwargs)
+
+
 class CCFOperator:
     """The summed per-order box-mask CCF as a sparse matrix (velocities x pixels).
 
@@ -125,13 +150,21 @@ class CCFOperator:
         reconstructed with 8-point Lagrange interpolation across pixel centres and the box
         integrated with 5-point Gauss-Legendre quadrature; still linear and sparse, and
         ~1e4 times closer to shift-covariant (used for sub-1e-4 cm/s injection tests).
-
-    A line enters an order only if its box stays inside the order for every grid velocity.
+    continuum : array (n_orders, n_pix), optional
+        Noiseless continuum (e- per pixel: blaze x SED x throughput) of the star. If given,
+        the CCF is that of the continuum-normalised spectrum with each line's weight
+        multiplied by the continuum at the line's rest wavelength: the same photon weighting
+        as a CCF of e- counts, but with weights fixed to the lines, so that a line sliding
+        along the blaze with the star's RV keeps its weight (as a blaze-corrected DRS CCF).
+    line_range_kms : float
+        Lines are kept in an order only if their box stays inside it for every velocity in
+        +/- line_range_kms and on the grid (:data:`DEFAULT_LINE_RANGE_KMS`).
     """
 
     def __init__(self, wave, mask: Mask | None = None, velocities_kms=None, *,
                  center_kms: float = 0.0, mask_width_kms: float = DEFAULT_MASK_WIDTH_KMS,
-                 weight_power: float = 1.0, scheme: str = "box"):
+                 weight_power: float = 1.0, scheme: str = "box", continuum=None,
+                 line_range_kms: float = DEFAULT_LINE_RANGE_KMS):
         wave = np.atleast_2d(np.asarray(wave, dtype=float))
         if wave.ndim != 2 or wave.shape[1] < 3 or not np.all(np.isfinite(wave)):
             raise InputError("wavelength array must be finite, (n_orders, n_pix >= 3)",
@@ -151,14 +184,42 @@ class CCFOperator:
         self.scheme = scheme
         self.shape_spectrum = wave.shape
         self.n_orders, self.n_pix = wave.shape
+        self.line_range_kms = float(line_range_kms)
+        if continuum is not None:
+            continuum = np.asarray(continuum, dtype=float)
+            if continuum.shape != wave.shape or not np.all(np.isfinite(continuum)) \
+                    or np.any(continuum <= 0):
+                raise InputError("continuum must be finite, > 0 and shaped like wave",
+                                 field="continuum")
+        self.continuum = continuum
         self.matrix = self._build(wave) if scheme == "box" else self._build_interpolated(wave)
         self.matrix_t = self.matrix.T.tocsr()
         self.lines_used = self._lines_used
+
+    def _selection_factors(self) -> tuple[float, float]:
+        """Smallest and largest Doppler factor a kept line's box must fit for."""
+        vel = self.velocities_kms
+        lo = min(float(vel.min()), -self.line_range_kms)
+        hi = max(float(vel.max()), self.line_range_kms)
+        return float(doppler_factor(lo)), float(doppler_factor(hi))
+
+    def _line_weights(self, o: int, wave_o, lam, w):
+        """Weights of the lines ``lam`` in order ``o``: mask weight, times the continuum at
+        the rest wavelength if the CCF is of the normalised spectrum."""
+        if self.continuum is None:
+            return w
+        return w * np.interp(lam, wave_o, self.continuum[o])
+
+    def _normalise_columns(self, m: sp.coo_matrix) -> sp.coo_matrix:
+        if self.continuum is not None:
+            m.data /= self.continuum.ravel()[m.col]
+        return m
 
     def _build(self, wave) -> sp.csr_matrix:
         edges = pixel_edges(wave)
         vel = self.velocities_kms
         fac = doppler_factor(vel)                      # (n_v,)
+        fac_lo, fac_hi = self._selection_factors()
         half = 0.5 * self.mask_width_kms / C_KMS       # half box, fraction of lambda
         rows, cols, vals = [], [], []
         n_v = vel.size
@@ -167,13 +228,13 @@ class CCFOperator:
         w_all = self.mask.weight ** self.weight_power
         for o in range(self.n_orders):
             e = edges[o]
-            lo = e[0] / (fac.min() * (1 - half))
-            hi = e[-1] / (fac.max() * (1 + half))
+            lo = e[0] / (fac_lo * (1 - half))
+            hi = e[-1] / (fac_hi * (1 + half))
             sel = (lam_all > lo) & (lam_all < hi)
             if not np.any(sel):
                 continue
             lam = lam_all[sel]
-            w = w_all[sel]
+            w = self._line_weights(o, wave[o], lam, w_all[sel])
             self._lines_used += lam.size
             centre = lam[:, None] * fac[None, :]        # (n_l, n_v)
             start = (centre * (1 - half)).ravel()
@@ -198,12 +259,13 @@ class CCFOperator:
             raise InputError("no mask line falls inside the spectrum's orders", field="wave")
         m = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(n_v, self.n_orders * self.n_pix))
-        return m.tocsr()
+        return self._normalise_columns(m).tocsr()
 
     def _build_interpolated(self, wave, n_nodes: int = 5, n_taps: int = 8) -> sp.csr_matrix:
         from numpy.polynomial.legendre import leggauss
 
         fac = doppler_factor(self.velocities_kms)
+        fac_lo, fac_hi = self._selection_factors()
         half = 0.5 * self.mask_width_kms / C_KMS
         xq, wq = leggauss(n_nodes)
         offs = np.arange(-(n_taps // 2 - 1), n_taps // 2 + 1)
@@ -216,12 +278,13 @@ class CCFOperator:
         for o in range(self.n_orders):
             w = wave[o]
             dlam = np.gradient(w)
-            lo = w[n_taps // 2] / (fac.min() * (1 - half))
-            hi = w[-n_taps // 2 - 1] / (fac.max() * (1 + half))
+            lo = w[n_taps // 2] / (fac_lo * (1 - half))
+            hi = w[-n_taps // 2 - 1] / (fac_hi * (1 + half))
             sel = (lam_all > lo) & (lam_all < hi)
             if not np.any(sel):
                 continue
-            lam, wt = lam_all[sel], w_all[sel]
+            lam = lam_all[sel]
+            wt = self._line_weights(o, w, lam, w_all[sel])
             self._lines_used += lam.size
             centre = (lam[:, None] * fac[None, :]).ravel()
             vrow = np.tile(np.arange(n_v), lam.size)
@@ -244,7 +307,7 @@ class CCFOperator:
             raise InputError("no mask line falls inside the spectrum's orders", field="wave")
         m = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(n_v, self.n_orders * self.n_pix))
-        return m.tocsr()
+        return self._normalise_columns(m).tocsr()
 
     @property
     def n_velocities(self) -> int:

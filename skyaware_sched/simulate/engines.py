@@ -45,7 +45,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InputError
-from .ccf import CCFOperator, fit_gaussian, fit_gaussian_batch, fit_gradient, fit_window
+from .ccf import (PIPELINE_SCHEME, PIPELINE_STEP_KMS, CCFOperator, fit_gaussian,
+                  fit_gaussian_batch, fit_gradient, fit_window, pipeline_operator)
 from .corrections import Correction, check_method, continuum_functional
 from .noise import chunk_seeds, draw_photons, draw_read_noise
 
@@ -55,26 +56,31 @@ ENGINES = ("fast", "montecarlo")
 
 # ----------------------------------------------------------------------------- set-up
 
-def covariance_operator(op: CCFOperator) -> sp.csr_matrix:
+def covariance_operator(op: CCFOperator) -> sp.csc_matrix:
     """Sparse K (n_v*n_v, n_pix) with K @ var = upper triangle of M diag(var) M^T, flattened.
 
     One sparse product then gives the CCF covariance of many spectra at once (~20x faster
-    than forming M diag(var) M^T for each)."""
+    than forming M diag(var) M^T for each). Built column by column (a pixel's column holds
+    the products M_pj M_qj, p <= q, of the velocities touching it, already in row order),
+    so no sort is needed; kept in CSC, whose product with a dense block is also the faster."""
     m = op.matrix.tocsc()
-    n_v = m.shape[0]
+    m.sort_indices()
+    n_v, n_pix = m.shape
     lengths = np.diff(m.indptr)
-    rows, cols, vals = [], [], []
+    npairs = lengths * (lengths + 1) // 2
+    indptr = np.zeros(n_pix + 1, dtype=np.int64)
+    np.cumsum(npairs, out=indptr[1:])
+    indices = np.empty(int(indptr[-1]), dtype=np.int32 if n_v * n_v < 2 ** 31 else np.int64)
+    data = np.empty(int(indptr[-1]))
     for ell in np.unique(lengths[lengths > 0]):
         c = np.nonzero(lengths == ell)[0]
         idx = m.indptr[c][:, None] + np.arange(ell)[None, :]
         r, d = m.indices[idx], m.data[idx]
-        upper = r[:, :, None] <= r[:, None, :]
-        pair = r[:, :, None] * n_v + r[:, None, :]
-        rows.append(pair[upper])
-        cols.append(np.broadcast_to(c[:, None, None], upper.shape)[upper])
-        vals.append((d[:, :, None] * d[:, None, :])[upper])
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(n_v * n_v, m.shape[1]))
+        a, b = np.triu_indices(ell)          # row-major: pair index increasing in a column
+        dest = indptr[c][:, None] + np.arange(a.size)[None, :]
+        indices[dest] = r[:, a] * n_v + r[:, b]
+        data[dest] = d[:, a] * d[:, b]
+    return sp.csc_matrix((data, indices, indptr), shape=(n_v * n_v, n_pix))
 
 
 def _unflatten_cov(flat, n_v):
@@ -123,9 +129,12 @@ class Setup:
     ``instrument.sky_fibre_relative_throughput`` (calibrated), ``sky_fibre_star_template``
     and ``sky_model_template`` (solar model vs the true ``sky_template``)."""
 
-    def __init__(self, fm, *, scheme: str = "box", dv_chunk: int = 16):
+    def __init__(self, fm, *, scheme: str = PIPELINE_SCHEME,
+                 step_kms: float = PIPELINE_STEP_KMS, normalised: bool = True,
+                 dv_chunk: int = 16):
         self.fm = fm
-        self.op = CCFOperator(fm.wave, scheme=scheme)
+        continuum = getattr(fm, "star_continuum", None) if normalised else None
+        self.op = pipeline_operator(fm.wave, continuum, scheme=scheme, step_kms=step_kms)
         self.v = self.op.velocities_kms
         self.n_v = self.v.size
         self.window = fit_window(self.v, self.op.center_kms)
