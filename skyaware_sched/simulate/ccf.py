@@ -54,6 +54,11 @@ PIPELINE_STEP_KMS = 0.5
 #: of the grid, so a grid moved by a small shift keeps the same lines (the default grid is
 #: +/-25 km/s).
 DEFAULT_LINE_RANGE_KMS = 30.0
+#: With a continuum-normalised CCF, a line is dropped from an order if any pixel its box may
+#: touch (over the selection range, plus the interpolation stencil) has a continuum below
+#: this fraction of the order's peak: near a blaze zero (orders of ESPRESSO and EXPRES run
+#: into them) the normalised flux is pure noise, as a DRS trims such order ends.
+MIN_CONTINUUM_FRACTION = 0.05
 
 
 def doppler_factor(v_kms):
@@ -204,11 +209,20 @@ class CCFOperator:
         return float(doppler_factor(lo)), float(doppler_factor(hi))
 
     def _line_weights(self, o: int, wave_o, lam, w):
-        """Weights of the lines ``lam`` in order ``o``: mask weight, times the continuum at
-        the rest wavelength if the CCF is of the normalised spectrum."""
+        """(kept, weights) of the candidate lines ``lam`` in order ``o``: the mask weight,
+        and for a normalised CCF the continuum at the rest wavelength times the mask weight,
+        the lines near a blaze zero dropped (:data:`MIN_CONTINUUM_FRACTION`)."""
         if self.continuum is None:
-            return w
-        return w * np.interp(lam, wave_o, self.continuum[o])
+            return np.ones(lam.size, bool), w
+        c = self.continuum[o]
+        fac_lo, fac_hi = self._selection_factors()
+        half = 0.5 * self.mask_width_kms / C_KMS
+        pad = 5   # half the 8-point stencil, plus one pixel
+        i0 = np.clip(np.searchsorted(wave_o, lam * fac_lo * (1 - half)) - pad, 0, c.size)
+        i1 = np.clip(np.searchsorted(wave_o, lam * fac_hi * (1 + half)) + pad, 0, c.size)
+        low = np.concatenate([[0], np.cumsum(c < MIN_CONTINUUM_FRACTION * c.max())])
+        kept = low[i1] - low[i0] == 0
+        return kept, (w * np.interp(lam, wave_o, c))[kept]
 
     def _normalise_columns(self, m: sp.coo_matrix) -> sp.coo_matrix:
         if self.continuum is not None:
@@ -233,8 +247,10 @@ class CCFOperator:
             sel = (lam_all > lo) & (lam_all < hi)
             if not np.any(sel):
                 continue
-            lam = lam_all[sel]
-            w = self._line_weights(o, wave[o], lam, w_all[sel])
+            kept, w = self._line_weights(o, wave[o], lam_all[sel], w_all[sel])
+            if not np.any(kept):
+                continue
+            lam = lam_all[sel][kept]
             self._lines_used += lam.size
             centre = lam[:, None] * fac[None, :]        # (n_l, n_v)
             start = (centre * (1 - half)).ravel()
@@ -283,8 +299,10 @@ class CCFOperator:
             sel = (lam_all > lo) & (lam_all < hi)
             if not np.any(sel):
                 continue
-            lam = lam_all[sel]
-            wt = self._line_weights(o, w, lam, w_all[sel])
+            kept, wt = self._line_weights(o, w, lam_all[sel], w_all[sel])
+            if not np.any(kept):
+                continue
+            lam = lam_all[sel][kept]
             self._lines_used += lam.size
             centre = (lam[:, None] * fac[None, :]).ravel()
             vrow = np.tile(np.arange(n_v), lam.size)
