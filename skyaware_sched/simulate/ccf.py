@@ -5,8 +5,15 @@ The CCF is the standard weighted binary-mask technique (Baranne et al. 1996; Pep
 trial velocity v, every mask line lambda_i is moved to lambda_i * D(v) and the flux inside a
 box of width ``mask_width_kms`` (in velocity) around it is summed, counting partly covered
 pixels by the fraction of the pixel inside the box; the line's weight multiplies the sum.
-CCFs of all orders are summed (Roy et al. 2020, Sect. 2.2). The blaze is not removed (as in
-the paper: static blaze, true photon counts).
+CCFs of all orders are summed (Roy et al. 2020, Sect. 2.2). That is the ``box`` scheme of
+:class:`CCFOperator`, on e- counts by default (verified against iCCF).
+
+The simulator's pipeline (:func:`pipeline_operator`, docs/simulation.md section 3) differs in
+three ways so that an injected shift is recovered to < 1e-4 cm/s: the spectrum is divided by
+the noiseless star continuum (blaze x SED) and each line weighted by that continuum at its
+rest wavelength (fixed weights, photon weighting as for e- counts); the flux is reconstructed
+by 8-point Lagrange interpolation before the box integral (``interpolated`` scheme); and the
+line set is fixed over +/-30 km/s rather than chosen by the grid.
 
 Because that sum is linear in the spectrum it is stored once as a ``scipy.sparse`` matrix
 ``M`` (n_velocities x n_orders*n_pixels): the CCF of any spectrum is one mat-vec, and the
