@@ -214,3 +214,25 @@ def test_feasibility_page(table_dir):
     at.sidebar.number_input(key="budget_cm_s").set_value(0.2).run()
     assert not at.exception
     assert metrics(at)["Hours under budget"] != m["Hours under budget"]
+
+
+def test_sky_chart_draws_a_target_only_while_it_is_up():
+    """The KS91 sky of a target below the horizon means nothing: the chart leaves it out."""
+    import sys
+
+    import astropy.units as u
+    from astropy.time import Time
+
+    sys.path.insert(0, str(APP.parent))
+    from skyaware_app import charts
+
+    times = Time("2027-04-18T04:00:00") + np.arange(4) * 30 * u.min
+    sb = np.array([[20.0, 20.5, 21.0, 21.5], [19.0, 19.5, 20.0, 20.5]])
+    alt = np.array([[-5.0, 10.0, 30.0, 50.0], [40.0, 20.0, 1.0, -1.0]])
+    df = charts.sky(times, np.array(["A", "B"]), sb, title="t", alt_deg=alt,
+                    total_sb=sb - 1.0).data
+    for name, up in (("A", [20.5, 21.0, 21.5]), ("B", [19.0, 19.5, 20.0])):
+        rows = df[(df["target"] == name) & (df["part"] == "solar-type")]
+        assert sorted(rows["sb"]) == up
+        assert len(df[(df["target"] == name) & (df["part"] == "total")]) == 3
+    assert len(charts.sky(times, np.array(["A", "B"]), sb, title="t").data) == 8

@@ -132,15 +132,21 @@ def tracks_plain(times, names, alt_deg, moon_alt_deg) -> alt.LayerChart:
 
 
 def sky(times, names, sky_sb, *, title: str, ylabel: str = "V mag/arcsec^2",
-        total_sb=None) -> alt.Chart:
-    """Sky surface brightness against time for some targets (brighter up)."""
+        total_sb=None, alt_deg=None) -> alt.Chart:
+    """Sky surface brightness against time for some targets (brighter up), drawn only while
+    each target is above the horizon if ``alt_deg`` (n_targets, n_times) is given."""
     t = utc(times).to_numpy()
-    frames = [pd.DataFrame({"target": np.repeat(names, len(t)), "time": np.tile(t, len(names)),
-                            "sb": np.asarray(sky_sb, float).ravel(), "part": "solar-type"})]
+    up = (np.ones(np.shape(sky_sb), bool) if alt_deg is None
+          else np.asarray(alt_deg, float) > 0).ravel()
+
+    def frame(values, part):
+        sb = np.where(up, np.asarray(values, float).ravel(), np.nan)
+        return pd.DataFrame({"target": np.repeat(names, len(t)),
+                             "time": np.tile(t, len(names)), "sb": sb, "part": part})
+
+    frames = [frame(sky_sb, "solar-type")]
     if total_sb is not None:
-        frames.append(pd.DataFrame({"target": np.repeat(names, len(t)),
-                                    "time": np.tile(t, len(names)),
-                                    "sb": np.asarray(total_sb, float).ravel(), "part": "total"}))
+        frames.append(frame(total_sb, "total"))
     df = pd.concat(frames)
     df = df[np.isfinite(df["sb"]) & (df["sb"] < 30)]
     return alt.Chart(df, title=title).mark_line(strokeWidth=1.2).encode(

@@ -120,7 +120,8 @@ def _render_plan(inp: Inputs, plan):
     idx = [int(np.flatnonzero(names == n)[0]) for n in queued]
     st.altair_chart(charts.sky(fc.starts, names[idx], np.asarray(fc.sky_solar_sb)[idx],
                                title="Solar-type sky (moonlight + twilight + zodiacal) at the "
-                                     "queued targets"),
+                                     "queued targets, while they are up",
+                               alt_deg=np.asarray(fc.altitude_deg)[idx]),
                     width="stretch")
     st.altair_chart(charts.moon_panel(fc.starts, fc.moon_alt_deg, fc.moon_illumination,
                                       fc.sun_alt_deg), width="stretch")
@@ -154,7 +155,8 @@ def _render_sky_only(inp: Inputs, targets, key):
     up = np.nanmax(sky.target_alt_deg, axis=1) > 30
     idx = np.flatnonzero(up)[:10]
     st.altair_chart(charts.sky(slots, names[idx], sky.solar_sb[idx],
-                               title="Solar-type sky at some targets (sky model)"),
+                               title="Solar-type sky at some targets while they are up "
+                                     "(sky model)", alt_deg=sky.target_alt_deg[idx]),
                     width="stretch")
     st.altair_chart(charts.moon_panel(slots, sky.moon_alt_deg, sky.moon_illumination,
                                       sky.sun_alt_deg), width="stretch")
