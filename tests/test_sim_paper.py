@@ -74,6 +74,20 @@ def test_box_scheme_on_electron_counts_misses_injection(setup):
     assert 0.3 < abs(_shift(f0.rv_kms, f1.rv_kms) - 1.0) * 1e5 < 10.0   # cm/s
 
 
+def test_pipeline_ccf_matches_the_drs_box_ccf(setup):
+    """The pipeline CCF (normalised, fixed weights, interpolated, 0.5 km/s) has the shape of
+    the DRS box CCF of e- counts (verified against iCCF in test_sim_ccf.py) on the NEID
+    star: same width, contrast and zero point to well below the effects it is used for."""
+    fm = setup.fm
+    box = CCFOperator(fm.wave)
+    ref = fit_gaussian(box.velocities_kms, box(setup.star_t))
+    ours = setup.fit0
+    assert abs(ours.fwhm_kms / ref.fwhm_kms - 1) < 0.005
+    assert abs(ours.contrast / ref.contrast - 1) < 0.01
+    assert abs(ours.rv_kms - ref.rv_kms) < 0.005          # km/s: blend zero point
+    assert abs(setup.op.lines_used / box.lines_used - 1) < 0.03
+
+
 def test_algorithmic_error_of_ccf_and_fit(setup):
     """Shifting the wavelength solution instead (same pixels, same flux) the CCF + Gaussian
     fit recover 1 m/s and 1 km/s to < 1e-4 cm/s (the paper's algorithmic-error check). The
