@@ -236,3 +236,22 @@ def test_sky_chart_draws_a_target_only_while_it_is_up():
         assert sorted(rows["sb"]) == up
         assert len(df[(df["target"] == name) & (df["part"] == "total")]) == 3
     assert len(charts.sky(times, np.array(["A", "B"]), sb, title="t").data) == 8
+
+
+def test_tonight_replans_from_a_time_without_the_observed_visits(table_dir):
+    at = make_app()
+    q = queue(at)
+    first = q["target"].iloc[0]
+    at.checkbox(key="replan_on").check().run()
+    slider = at.select_slider(key="replan_from")
+    options = list(slider.options)
+    start = options[len(options) // 2]             # re-plan from the middle of the night
+    slider.set_value(start)
+    at.multiselect(key="replan_observed").select(first).run()
+    assert not at.exception, at.exception
+    q2 = queue(at)
+    assert len(q2) > 0 and (q2["start UTC"] >= start.replace("T", " ")).all()
+    assert first not in set(q2["target"])           # one visit requested, already done
+    assert (q2["|bias|+sigma (cm/s)"] <= 10.0 + 1e-9).all()
+    captions = " ".join(c.value for c in at.caption)
+    assert "re-planned from" in captions and f"{first} x1" in captions

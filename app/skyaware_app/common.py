@@ -174,15 +174,18 @@ def missing_table_message(instrument: str, method: str, reason: str) -> str:
 @st.cache_resource(show_spinner=False, max_entries=24)
 def night_plan(targets_key: str, _targets, night: str, site: str, instrument: str,
                method: str, budget_cm_s: float, time_limit_s: float, step_min: float,
-               baselines: tuple, table_key: str, _table):
-    """skyaware_sched.nightly.plan_night, cached on its inputs."""
+               baselines: tuple, table_key: str, _table, now: str | None = None,
+               observed: tuple = ()):
+    """skyaware_sched.nightly.plan_night, cached on its inputs (``now``: re-plan from this
+    UTC ISO time; ``observed``: ((name, visits), ...) already done tonight)."""
     import astropy.units as u
 
     from skyaware_sched.nightly import plan_night
 
     return plan_night(_targets, night, site=site, instrument=instrument, method=method,
                       budget=budget_cm_s * u.cm / u.s, time_limit_s=time_limit_s, seed=0,
-                      step=step_min * u.min, baselines=baselines, table=_table)
+                      step=step_min * u.min, baselines=baselines, table=_table, now=now,
+                      observed=dict(observed) or None)
 
 
 @st.cache_resource(show_spinner=False, max_entries=24)
@@ -201,11 +204,13 @@ def table_key(table) -> str:
     return "" if table is None else f"{table.source}:{table.metadata.get('checksum', '')}"
 
 
-def plan_for(inp: Inputs, targets, targets_key, table):
+def plan_for(inp: Inputs, targets, targets_key, table, *, now: str | None = None,
+             observed: tuple = ()):
     baselines = ("greedy", "astroplan") if inp.astroplan_baseline else ("greedy",)
     return night_plan(targets_key, targets, inp.night.isoformat(), inp.site, inp.instrument,
                       inp.method, float(inp.budget_cm_s), float(inp.time_limit_s),
-                      float(inp.step_min), baselines, table_key(table), table)
+                      float(inp.step_min), baselines, table_key(table), table, now=now,
+                      observed=tuple(observed))
 
 
 # ----------------------------------------------------------------------------- sidebar

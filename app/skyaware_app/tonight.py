@@ -44,15 +44,43 @@ def render(inp: Inputs):
                    icon=":material/table_chart:")
         _render_sky_only(inp, targets, key)
         return
+    now, observed = _replan_inputs(inp, targets)
     try:
         with st.spinner("Forecasting the contamination and optimising the queue..."):
-            plan = plan_for(inp, targets, key, table)
+            plan = plan_for(inp, targets, key, table, now=now, observed=observed)
     except InputError as exc:
         from .common import show_input_error
 
         show_input_error(exc, what="plan")
         return
     _render_plan(inp, plan)
+
+
+#: step of the re-plan time choices (min)
+REPLAN_STEP_MIN = 15
+
+
+def _replan_inputs(inp: Inputs, targets):
+    """During the night: re-plan from a time on, without the visits already done (the same
+    as ``skyaware-sched queue --now ... --observed ...``). Returns (now ISO or None,
+    ((name, 1), ...))."""
+    import astropy.units as u
+
+    from skyaware_sched.forecast import night_slots
+
+    slots = night_slots(inp.night.isoformat(), inp.site, step=REPLAN_STEP_MIN * u.min)
+    with st.expander("Re-plan during the night"):
+        active = st.checkbox("Re-plan from a time on", key="replan_on",
+                             help="Drops the slots before that time and the visits already "
+                                  "observed, and optimises the rest of the night")
+        options = [t[:16] for t in slots.utc.isot]
+        start = st.select_slider("From (UTC)", options=options, key="replan_from",
+                                 disabled=not active)
+        done = st.multiselect("Already observed tonight (one visit each)",
+                              list(targets.names), key="replan_observed", disabled=not active)
+    if not active:
+        return None, ()
+    return f"{start}:00", tuple((name, 1) for name in done)
 
 
 def _render_plan(inp: Inputs, plan):
