@@ -166,3 +166,18 @@ def test_exptime_and_nonsolar_rescaling_match_the_simulator(small_table):
     res = small_table.lookup(V, S, dv, exptime_s=600.0, nonsolar_sb=20.5)
     assert np.allclose(res.sigma_ms, sigma_ref[0, 0], rtol=1e-3)
     assert np.allclose(res.floor_ms, floor_ref[0, 0], rtol=1e-3)
+
+
+def test_rho_power_is_measured_where_the_field_is_resolved():
+    """A field ~ rho^2 whose two smallest-rho cells are numerical noise: the power comes
+    from the resolved cells (rho >= RHO_MIN_MEASURE), the next distinct rho on the grid."""
+    from skyaware_sched.tables.build import RHO_MIN_MEASURE, measure_rho_power
+
+    vmag = np.arange(0.0, 4.01, 0.5)
+    sky = np.arange(14.0, 24.01, 0.5)
+    rho = 10 ** (-0.4 * (sky[None, :] - vmag[:, None]))[..., None]
+    base = np.broadcast_to(rho ** 2, rho.shape[:2] + (3,)).copy()
+    noisy = rho[..., 0] < RHO_MIN_MEASURE
+    base[noisy] = 1e-20                        # a noise floor, flat in rho
+    assert measure_rho_power(base, rho, default=0.0) == 2.0
+    assert measure_rho_power(np.broadcast_to(rho, base.shape), rho, default=0.0) == 1.0

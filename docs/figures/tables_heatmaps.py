@@ -5,7 +5,8 @@
 One figure per instrument with a packaged table (or a table in DIR): a panel per correction
 method (uncorrected first) with the max over dv of |bias| + sigma on the (V, sky) grid at
 the instrument's standard exposure time, and the noise-floor panel (Roy et al. 2020,
-figs. 5-8 style). Also prints the figures used in docs/tables.md.
+figs. 5-8 style). Also prints the figures used in docs/tables.md and, for the packaged
+tables, rewrites its "sizes" block (between ``<!-- sizes:begin -->`` and ``<!-- sizes:end -->``).
 """
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ def main(argv=None):
         for inst, method in available_tables():
             by_inst[inst].append(load_table(inst, method))
     out = Path(args.out)
+    rows = []
     for inst, tables in sorted(by_inst.items()):
         tables.sort(key=lambda t: METHOD_ORDER.index(t.method)
                     if t.method in METHOD_ORDER else 99)
@@ -49,6 +51,37 @@ def main(argv=None):
             ok = np.isfinite(sub)
             print(f"  {t.method:<18} worst over V 6-12, sky 16-22: {np.max(sub[ok]):9.4g} m/s;"
                   f" whole grid (finite): {np.nanmax(tot):9.4g} m/s")
+            rows.append(_size_row(t, float(np.max(sub[ok]))))
+    if not args.dir:
+        _write_sizes(rows, Path(__file__).parents[1] / "tables.md")
+
+
+def _size_row(t, worst_ms: float):
+    """(instrument, method, bytes, markdown row) of the docs/tables.md sizes block."""
+    import skyaware_sched.error_tables as packaged
+
+    path = Path(packaged.__file__).parent / f"{t.instrument}__{t.method}.npz"
+    size = path.stat().st_size
+    fields = ", ".join(f"{f['name'].removesuffix('_norm')} ({f['rho_power']:g})"
+                       for f in t.metadata["fields"] if "rho_power" in f)
+    invalid = t.metadata.get("invalid_cells", {}).get("count", 0)
+    return (t.instrument, t.method, size,
+            f"| {t.instrument} | {t.method} | {size / 1000:.0f} kB | {fields} | {invalid} | "
+            f"{worst_ms:.3g} |")
+
+
+def _write_sizes(rows, doc: Path):
+    rows = sorted(rows)
+    lines = ["<!-- sizes:begin -->",
+             "| instrument | method | file size | fields (rho power p) | invalid cells | "
+             "worst over V 6-12, sky 16-22 (m/s) |", "|---|---|---|---|---|---|"]
+    lines += [r[3] for r in rows]
+    lines += ["", f"Total {sum(r[2] for r in rows) / 1e6:.2f} MB for {len(rows)} tables.",
+              "<!-- sizes:end -->"]
+    text = doc.read_text()
+    a, b = text.index("<!-- sizes:begin -->"), text.index("<!-- sizes:end -->")
+    doc.write_text(text[:a] + "\n".join(lines) + text[b + len("<!-- sizes:end -->"):])
+    print(f"wrote the sizes block of {doc}")
 
 
 if __name__ == "__main__":

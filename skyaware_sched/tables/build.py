@@ -41,16 +41,34 @@ def _flux(mag):
     return 10.0 ** (-0.4 * np.asarray(mag, dtype=np.float64))
 
 
+#: Smallest flux ratio at which :func:`measure_rho_power` measures: below it the star-noise
+#: term (g - g0)^T A (g - g0) is a difference of two gradients equal to ~1e-10 and is
+#: numerical noise (ESPRESSO: var_star / rho^2 constant to 2% for rho >= 1e-8, 6x off at
+#: 2.5e-10). Contamination there is < 1e-3 m/s anyway.
+RHO_MIN_MEASURE = 1e-7
+
+
 def measure_rho_power(base: np.ndarray, rho: np.ndarray, *, default: float) -> float:
     """Power p of rho at the grid's small-rho edge: slope of log max_dv |base| vs log rho.
 
     ``base`` (n_vmag, n_sky, n_dv) is a field with its star-flux law divided out, ``rho``
-    (n_vmag, n_sky, 1). Uses the two smallest-rho cells (brightest star, faintest skies);
-    rounded to the nearest integer when within 0.1 of it; ``default`` if not measurable.
+    (n_vmag, n_sky, 1). Uses the two smallest-rho cells at or above
+    :data:`RHO_MIN_MEASURE` (the two smallest if none is); rounded to the nearest integer
+    when within 0.1 of it; ``default`` if not measurable.
     """
     amp = np.nanmax(np.abs(base), axis=2)
     r = rho[..., 0]
-    flat = np.argsort(r, axis=None)[:2]
+    order = np.argsort(r, axis=None, kind="stable")
+    values = r.ravel()[order]
+    resolved = order[values >= RHO_MIN_MEASURE]
+    if resolved.size < 2:
+        resolved = order
+    # the smallest qualifying rho and the next distinct one (cells on one diagonal share rho)
+    first = resolved[0]
+    later = resolved[r.ravel()[resolved] > r.ravel()[first] * (1 + 1e-9)]
+    if later.size == 0:
+        return float(default)
+    flat = (first, later[0])
     (i0, j0), (i1, j1) = (np.unravel_index(k, r.shape) for k in flat)
     a0, a1 = amp[i0, j0], amp[i1, j1]
     if not (a0 > 0 and a1 > 0) or r[i0, j0] == r[i1, j1]:
