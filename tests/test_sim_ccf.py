@@ -209,3 +209,27 @@ def test_gaussian_model_and_bad_input():
         CCFOperator(_wave(n_orders=1), scheme="cubic")
     with pytest.raises(InputError):
         CCFOperator(np.linspace(10000, 10010, 100)[None])  # no mask line there
+    wave = _wave(n_orders=1)
+    for bad in (np.zeros_like(wave), np.full((1, 7), 1.0), np.where(wave > 0, np.nan, 1.0)):
+        with pytest.raises(InputError, match="continuum"):
+            CCFOperator(wave, continuum=bad)
+
+
+def test_normalised_ccf_with_fixed_weights_equals_the_count_ccf_on_a_flat_blaze():
+    """With a constant continuum the normalised CCF with fixed line weights is the CCF of
+    the counts (weights x continuum / continuum); with a sloped blaze each line keeps the
+    weight of its rest wavelength, so shifting the spectrum along the slope leaves the
+    line weights unchanged."""
+    wave = _wave(n_orders=1)
+    spec = _spectrum(wave)
+    flat = np.full_like(wave, 3.0e4)
+    counts = CCFOperator(wave, scheme="interpolated")(flat * spec)
+    normed = CCFOperator(wave, scheme="interpolated", continuum=flat)(flat * spec)
+    assert np.allclose(normed, counts, rtol=1e-12)
+    slope = 3.0e4 * (1 + 0.5 * (wave - wave.mean()) / np.ptp(wave))
+    op = CCFOperator(wave, scheme="interpolated", continuum=slope)
+    # the continuum alone gives a flat CCF (sum of weights x continuum(rest) x box) ...
+    assert np.ptp(op(slope)) / np.mean(op(slope)) < 1e-9
+    # ... while the CCF of the counts follows the lines sliding along the slope
+    count_ccf = CCFOperator(wave, scheme="interpolated")(slope)
+    assert np.ptp(count_ccf) / np.mean(count_ccf) > 1e-5

@@ -161,7 +161,7 @@ class CCFOperator:
         pixels counted by their covered fraction. "interpolated": the flux density is
         reconstructed with 8-point Lagrange interpolation across pixel centres and the box
         integrated with 5-point Gauss-Legendre quadrature; still linear and sparse, and
-        ~1e4 times closer to shift-covariant (used for sub-1e-4 cm/s injection tests).
+        ~1e4 times closer to shift-covariant (the simulator's pipeline scheme).
     continuum : array (n_orders, n_pix), optional
         Noiseless continuum (e- per pixel: blaze x SED x throughput) of the star. If given,
         the CCF is that of the continuum-normalised spectrum with each line's weight
