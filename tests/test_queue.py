@@ -91,6 +91,13 @@ def test_slew_model_solution_is_valid():
     assert check_result(circuit) == []
     if result.solver.status == circuit.solver.status == "OPTIMAL":
         assert circuit.solver.science == pytest.approx(result.solver.science)
+    # the time-indexed formulation builds the same circuit (one helper) on a smaller night
+    small = random_night(n=12, slews=True)
+    indexed = solve_cpsat(small, time_limit_s=10.0, formulation="time-indexed")
+    compact = solve_cpsat(small, time_limit_s=10.0)
+    assert check_result(indexed) == [] and indexed.solver.details["arcs"] > 0
+    if indexed.solver.status == compact.solver.status == "OPTIMAL":
+        assert indexed.solver.science == pytest.approx(compact.solver.science)
     # slews cost time: never more science than with only the settle time between visits
     settle_only = problem.subset(np.arange(problem.n_targets))
     settle_only.overheads = Overheads.fixed(problem.overheads.settle_s)

@@ -239,6 +239,37 @@ def _add_clique_cuts(model, x, prep, lead) -> int:
     return added
 
 
+def _circuit_arcs(model, keys, node, presence, start, lo, hi, prep) -> list:
+    """AddCircuit over the visit nodes (node 0 = depot; a visit's self-loop = absent) with
+    the sequence-dependent transition between consecutive visits; arcs that cannot fit the
+    start domains [lo, hi] are left out. Returns the arcs (tail, head, literal)."""
+    arcs = []
+    empty = model.new_bool_var("empty_night")
+    arcs.append((0, 0, empty))
+    for key in keys:
+        i = node[key]
+        model.add_implication(presence[key], ~empty)
+        arcs.append((i, i, ~presence[key]))
+        arcs.append((0, i, model.new_bool_var(f"first_{i}")))
+        arcs.append((i, 0, model.new_bool_var(f"last_{i}")))
+    for ki in keys:
+        ti, vi = ki
+        end_lo = lo[ki] + int(prep.visit_slots[ti])
+        for kj in keys:
+            tj, vj = kj
+            if ki == kj or (ti == tj and vj != vi + 1):
+                continue
+            trans = int(prep.transition[ti, tj])
+            if end_lo + trans > hi[kj]:
+                continue
+            lit = model.new_bool_var(f"arc_{node[ki]}_{node[kj]}")
+            arcs.append((node[ki], node[kj], lit))
+            model.add(start[kj] >= start[ki] + int(prep.visit_slots[ti]) + trans
+                      ).only_enforce_if(lit)
+    model.add_circuit(arcs)
+    return arcs
+
+
 def _add_circuit(model, x, presence, start_expr, prep, problem) -> int:
     """AddCircuit over visit nodes with sequence-dependent transitions; returns arc count."""
     keys = list(x)
@@ -252,33 +283,7 @@ def _add_circuit(model, x, presence, start_expr, prep, problem) -> int:
         model.add(sv == start_expr[key])
         start_var[key] = sv
         lo[key], hi[key] = int(c.min()), int(c.max())
-    arcs = []
-    empty = model.new_bool_var("empty_night")
-    arcs.append((0, 0, empty))
-    for key in keys:
-        model.add_implication(presence[key], empty.Not())
-    for key in keys:
-        i = node[key]
-        arcs.append((i, i, presence[key].Not()))
-        arcs.append((0, i, model.new_bool_var(f"first_{i}")))
-        arcs.append((i, 0, model.new_bool_var(f"last_{i}")))
-    for ki in keys:
-        ti, vi = ki
-        end_lo = lo[ki] + int(prep.visit_slots[ti])
-        for kj in keys:
-            tj, vj = kj
-            if ki == kj:
-                continue
-            if ti == tj and vj != vi + 1:
-                continue
-            trans = int(prep.transition[ti, tj])
-            if end_lo + trans > hi[kj]:
-                continue
-            lit = model.new_bool_var(f"arc_{node[ki]}_{node[kj]}")
-            arcs.append((node[ki], node[kj], lit))
-            model.add(start_var[kj] >= start_var[ki] + int(prep.visit_slots[ti]) + trans
-                      ).only_enforce_if(lit)
-    model.add_circuit(arcs)
+    arcs = _circuit_arcs(model, keys, node, presence, start_var, lo, hi, prep)
     model._skyaware_arcs = (arcs, node)  # for hints
     return len(arcs)
 
@@ -446,31 +451,9 @@ def _solve_compact(problem, prep, cands, big_m, prio_int, t_wall, model, *, time
                 n_pairs += 1
     if problem.overheads.sequence_dependent and keys and not use_pairs:
         node = {key: i + 1 for i, key in enumerate(keys)}
-        empty = model.new_bool_var("empty_night")
-        arcs.append((0, 0, empty))
-        for key in keys:
-            i = node[key]
-            model.add_implication(pres[key], ~empty)
-            arcs.append((i, i, ~pres[key]))
-            arcs.append((0, i, model.new_bool_var(f"first_{i}")))
-            arcs.append((i, 0, model.new_bool_var(f"last_{i}")))
         dom_lo = {k: int(useful_of[k[0]].min()) for k in keys}
         dom_hi = {k: int(useful_of[k[0]].max()) for k in keys}
-        for ki in keys:
-            ti, vi = ki
-            end_lo = dom_lo[ki] + int(prep.visit_slots[ti])
-            for kj in keys:
-                tj, vj = kj
-                if ki == kj or (ti == tj and vj != vi + 1):
-                    continue
-                trans = int(prep.transition[ti, tj])
-                if end_lo + trans > dom_hi[kj]:
-                    continue
-                lit = model.new_bool_var(f"arc_{node[ki]}_{node[kj]}")
-                arcs.append((node[ki], node[kj], lit))
-                model.add(start[kj] >= start[ki] + int(prep.visit_slots[ti]) + trans
-                          ).only_enforce_if(lit)
-        model.add_circuit(arcs)
+        arcs = _circuit_arcs(model, keys, node, pres, start, dom_lo, dom_hi, prep)
         n_arcs = len(arcs)
     science_expr = sum(int(prio_int[k[0]]) * pres[k] for k in keys) if keys else 0
     if pen_eff:
