@@ -18,7 +18,7 @@ from scipy import stats
 from skyaware_sched.simulate.api import get_setup
 from skyaware_sched.simulate.engines import fast_grid, montecarlo_cell, montecarlo_stats
 
-METHODS = ["none", "ccf_subtraction", "model_subtraction", "broadband"]
+ALL_METHODS = ("none", "ccf_subtraction", "model_subtraction", "broadband")
 
 # (V, sky mag/arcsec^2, dv km/s): the paper grid's corners (faint star + bright sky = the
 # worst case, bright star + dark sky), the worst separation, the ancillary lobes, dv = 0
@@ -43,6 +43,9 @@ def main():
 
     t0 = time.perf_counter()
     setup = get_setup(args.instrument)
+    # the methods this instrument supports (no sky fibre or bundle: fewer)
+    supported = set(setup.fm.instrument.supported_methods)
+    METHODS = [m for m in ALL_METHODS if m in supported]
     setup.dv_terms(sorted({c[2] for c in cells}))
     t_setup = time.perf_counter() - t0
     print(f"setup (forward model, CCF operator, covariances, templates): {t_setup:.1f} s")
@@ -86,8 +89,8 @@ def main():
     per_cell_mc = t_mc / n
     per_cell_fast = t_fast / n
     print(f"\nMonte Carlo: {t_mc:.1f} s for {n} cells x {args.realizations} realisations "
-          f"(all 4 methods on the same realisations): {per_cell_mc:.2f} s/cell")
-    print(f"fast engine: {t_fast:.3f} s for the same {n} cells x 4 methods "
+          f"(all {len(METHODS)} methods on the same realisations): {per_cell_mc:.2f} s/cell")
+    print(f"fast engine: {t_fast:.3f} s for the same {n} cells x {len(METHODS)} methods "
           f"(one call each): {per_cell_fast / 4 * 1e3:.2f} ms per cell and method")
     print(f"speed-up, same cells: {t_mc / t_fast:.0f}x "
           f"(per cell and method: MC {per_cell_mc / 4:.2f} s vs fast "
