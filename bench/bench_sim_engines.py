@@ -91,10 +91,10 @@ def main():
     print(f"\nMonte Carlo: {t_mc:.1f} s for {n} cells x {args.realizations} realisations "
           f"(all {len(METHODS)} methods on the same realisations): {per_cell_mc:.2f} s/cell")
     print(f"fast engine: {t_fast:.3f} s for the same {n} cells x {len(METHODS)} methods "
-          f"(one call each): {per_cell_fast / 4 * 1e3:.2f} ms per cell and method")
+          f"(one call each): {per_cell_fast / len(METHODS) * 1e3:.2f} ms per cell and method")
     print(f"speed-up, same cells: {t_mc / t_fast:.0f}x "
-          f"(per cell and method: MC {per_cell_mc / 4:.2f} s vs fast "
-          f"{per_cell_fast / 4 * 1e3:.2f} ms)")
+          f"(per cell and method: MC {per_cell_mc / len(METHODS):.2f} s vs fast "
+          f"{per_cell_fast / len(METHODS) * 1e3:.2f} ms)")
     # on a grid the fast engine amortises: time a paper-grid slice for the amortised figure
     vm = np.arange(6, 12.01, 0.5)
     sk = np.arange(16, 22.01, 0.5)
@@ -106,7 +106,7 @@ def main():
     n_grid = vm.size * sk.size * dv.size * len(METHODS)
     print(f"fast engine on a grid: {n_grid} cell-methods in {t_grid:.2f} s = "
           f"{t_grid / n_grid * 1e6:.0f} us each; speed-up vs MC per cell and method: "
-          f"{per_cell_mc / 4 / (t_grid / n_grid):.0f}x")
+          f"{per_cell_mc / len(METHODS) / (t_grid / n_grid):.0f}x")
 
 
 if __name__ == "__main__":
