@@ -62,6 +62,22 @@ def test_noiseless_injection_recovery(setup):
         assert abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5 < 1e-4   # cm/s
 
 
+def test_noiseless_injection_recovery_on_another_format():
+    """The same pipeline on KPF's format (R 98k, 67 orders, 2420 lines): < 1e-4 cm/s too
+    (measured 2.4e-5 / 3.7e-5; ESPRESSO, HARPS and EXPRES 4e-6 to 2e-5)."""
+    from skyaware_sched.simulate.forward import ForwardModel
+
+    fm = ForwardModel("kpf")
+    op0 = pipeline_operator(fm.wave, fm.star_continuum)
+    f0 = fit_gaussian(op0.velocities_kms, op0(fm.star_template()))
+    for rv_ms in (1.0, 1000.0):
+        r = rv_ms / 1000.0
+        moved = op0.velocities_kms * (1 + r / C_KMS) + r
+        op = pipeline_operator(fm.wave, fm.star_continuum, velocities_kms=moved, center_kms=r)
+        f1 = fit_gaussian(moved, op(fm.star_shifted_template(rv_ms)), center_kms=r)
+        assert abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5 < 1e-4   # cm/s
+
+
 def test_box_scheme_on_electron_counts_misses_injection(setup):
     """Why the pipeline normalises: the DRS-like box CCF of e- counts lets the lines slide
     along the blaze, which changes their weights (docs/simulation.md section 3)."""
