@@ -47,19 +47,40 @@ def _shift(rv0_kms, rv1_kms):
     return C_KMS * ((1 + rv1_kms / C_KMS) / (1 + rv0_kms / C_KMS) - 1)
 
 
+def _moved_grid(v_kms, r_kms):
+    """The CCF grid moved to an expected RV r: D(v') = D(v) D(r), D = 1 + v/c."""
+    return v_kms * (1 + r_kms / C_KMS) + r_kms
+
+
+def _injection_error_cm_s(fm, make_operator, rv_ms):
+    """Shift the star's high-resolution spectrum by rv_ms before convolution and binning
+    (forward model) and recover it against the unshifted one with the operators that
+    ``make_operator(velocities_kms, center_kms)`` builds (the reference on its own grid)."""
+    op0 = make_operator(None, 0.0)
+    f0 = fit_gaussian(op0.velocities_kms, op0(fm.star_template()))
+    r = rv_ms / 1000.0
+    moved = _moved_grid(op0.velocities_kms, r)
+    op = make_operator(moved, r)
+    assert op.lines_used == op0.lines_used
+    f1 = fit_gaussian(moved, op(fm.star_shifted_template(rv_ms)), center_kms=r)
+    return abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5
+
+
+def _pipeline(fm, reference=None):
+    """Pipeline operators for ``fm``; ``reference`` (already built) serves the unmoved grid."""
+    def make(v, c):
+        if v is None and reference is not None:
+            return reference
+        return pipeline_operator(fm.wave, fm.star_continuum, velocities_kms=v, center_kms=c)
+    return make
+
+
 def test_noiseless_injection_recovery(setup):
     """Star spectrum shifted at high resolution before convolution and binning (forward
     model), recovered against the unshifted one with the same pipeline (the simulator's CCF
     operator on a grid moved to the expected RV). Paper: < 1e-4 cm/s."""
-    fm = setup.fm
-    f0 = fit_gaussian(setup.v, setup.a)
     for rv_ms in (1.0, 1000.0):
-        r = rv_ms / 1000.0
-        moved = setup.v + r + setup.v * r / C_KMS   # D(v') = D(v) D(r), D = 1 + v/c
-        op = pipeline_operator(fm.wave, fm.star_continuum, velocities_kms=moved, center_kms=r)
-        assert op.lines_used == setup.op.lines_used
-        f1 = fit_gaussian(moved, op(fm.star_shifted_template(rv_ms)), center_kms=r)
-        assert abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5 < 1e-4   # cm/s
+        assert _injection_error_cm_s(setup.fm, _pipeline(setup.fm, setup.op), rv_ms) < 1e-4
 
 
 def test_noiseless_injection_recovery_on_another_format():
@@ -68,26 +89,20 @@ def test_noiseless_injection_recovery_on_another_format():
     from skyaware_sched.simulate.forward import ForwardModel
 
     fm = ForwardModel("kpf")
-    op0 = pipeline_operator(fm.wave, fm.star_continuum)
-    f0 = fit_gaussian(op0.velocities_kms, op0(fm.star_template()))
+    make = _pipeline(fm, pipeline_operator(fm.wave, fm.star_continuum))
     for rv_ms in (1.0, 1000.0):
-        r = rv_ms / 1000.0
-        moved = op0.velocities_kms * (1 + r / C_KMS) + r
-        op = pipeline_operator(fm.wave, fm.star_continuum, velocities_kms=moved, center_kms=r)
-        f1 = fit_gaussian(moved, op(fm.star_shifted_template(rv_ms)), center_kms=r)
-        assert abs(_shift(f0.rv_kms, f1.rv_kms) - r) * 1e5 < 1e-4   # cm/s
+        assert _injection_error_cm_s(fm, make, rv_ms) < 1e-4
 
 
 def test_box_scheme_on_electron_counts_misses_injection(setup):
     """Why the pipeline normalises: the DRS-like box CCF of e- counts lets the lines slide
     along the blaze, which changes their weights (docs/simulation.md section 3)."""
     fm = setup.fm
-    op0 = CCFOperator(fm.wave)
-    f0 = fit_gaussian(op0.velocities_kms, op0(fm.star_template()))
-    moved = op0.velocities_kms + 1.0 + op0.velocities_kms / C_KMS
-    op = CCFOperator(fm.wave, velocities_kms=moved, center_kms=1.0)
-    f1 = fit_gaussian(moved, op(fm.star_shifted_template(1000.0)), center_kms=1.0)
-    assert 0.3 < abs(_shift(f0.rv_kms, f1.rv_kms) - 1.0) * 1e5 < 10.0   # cm/s
+
+    def box(v, c):
+        return CCFOperator(fm.wave, velocities_kms=v, center_kms=c)
+
+    assert 0.3 < _injection_error_cm_s(fm, box, 1000.0) < 10.0   # cm/s
 
 
 def test_pipeline_ccf_matches_the_drs_box_ccf(setup):
@@ -113,7 +128,7 @@ def test_algorithmic_error_of_ccf_and_fit(setup):
     f0 = fit_gaussian(setup.v, pipeline_operator(fm.wave, line_range_kms=0.0)(setup.star_t))
     for rv_ms in (1.0, 1000.0):
         r = rv_ms / 1000.0
-        moved = setup.v + r + setup.v * r / C_KMS
+        moved = _moved_grid(setup.v, r)
         op = pipeline_operator(fm.wave * (1 + r / C_KMS), velocities_kms=moved, center_kms=r,
                                line_range_kms=0.0)
         f1 = fit_gaussian(moved, op(setup.star_t), center_kms=r)
