@@ -18,24 +18,12 @@ import numpy as np  # noqa: E402
 
 from skyaware_sched.instruments import load_instrument  # noqa: E402
 from skyaware_sched.simulate import photometry as phot  # noqa: E402
+from skyaware_sched.simulate.ccf import CCFOperator, fit_gaussian, gaussian_model  # noqa: E402
 from skyaware_sched.simulate.forward import ForwardModel  # noqa: E402
 from skyaware_sched.simulate.spectra import (  # noqa: E402
-    C_KMS, default_spectrum, iccf_mask_path, log_wave_grid, read_line_list)
+    default_spectrum, log_wave_grid)
 
 HERE = Path(__file__).resolve().parent
-
-
-def box_ccf(wave, flux, mask_wave, mask_weight, velocities, width_kms=0.5):
-    edges = np.concatenate([[wave[0] - 0.5 * (wave[1] - wave[0])], 0.5 * (wave[1:] + wave[:-1]),
-                            [wave[-1] + 0.5 * (wave[-1] - wave[-2])]])
-    cum = np.concatenate([[0.0], np.cumsum(flux * np.diff(edges))])
-    out = []
-    for v in velocities:
-        c = mask_wave * (1 + v / C_KMS)
-        lo, hi = c * (1 - 0.5 * width_kms / C_KMS), c * (1 + 0.5 * width_kms / C_KMS)
-        out.append(np.sum(mask_weight * (np.interp(hi, edges, cum) - np.interp(lo, edges, cum))
-                          / (hi - lo)))
-    return np.array(out)
 
 
 def spectrum_figure():
@@ -46,21 +34,11 @@ def spectrum_figure():
                                n_orders=20)
     m = ForwardModel(inst)
     norm = m.star_template() / m.star_continuum
-    mw, mc = read_line_list(iccf_mask_path("ESPRESSO_G2.fits"))
+    # the DRS box CCF (ESPRESSO_G2 mask, 0.5 km/s boxes, weights = contrast) and its fit
     v = np.arange(-20.0, 20.01, 0.25)
-    ccf = 0.0
-    for o in range(m.n_orders):
-        w = m.wave[o]
-        sel = (mw > w[0] + 2) & (mw < w[-1] - 2)
-        if np.any(sel):
-            ccf = ccf + box_ccf(w, norm[o], mw[sel], mc[sel], v)
-    from scipy.optimize import curve_fit
-
-    def gauss(x, c, a, mu, s):
-        return c - a * np.exp(-0.5 * ((x - mu) / s) ** 2)
-
-    p, _ = curve_fit(gauss, v, ccf, p0=[ccf.max(), 0.4 * ccf.max(), 0.0, 3.0])
-    fwhm, contrast = 2.35482 * abs(p[3]), p[1] / p[0]
+    ccf = CCFOperator(m.wave, velocities_kms=v)(norm)
+    fit = fit_gaussian(v, ccf)
+    fwhm, contrast = fit.fwhm_kms, fit.contrast
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.8), gridspec_kw={"width_ratios": [2.2, 1]})
     a1.plot(hi, flux_hi, lw=0.6, color="0.6", label="synthetic G2, 0.1 km/s sampling")
@@ -71,8 +49,8 @@ def spectrum_figure():
     a1.set(xlabel="air wavelength [A]", ylabel="normalised flux", ylim=(0, 1.05),
            title="Mg I b region")
     a1.legend(loc="lower left", fontsize=8)
-    a2.plot(v, ccf / p[0], "k.", ms=3, label="CCF, ESPRESSO_G2 mask")
-    a2.plot(v, gauss(v, *p) / p[0], "C3", lw=1, label=f"Gaussian: FWHM {fwhm:.2f} km/s\n"
+    a2.plot(v, ccf / fit.offset, "k.", ms=3, label="CCF, ESPRESSO_G2 mask")
+    a2.plot(v, gaussian_model(v, fit.params) / fit.offset, "C3", lw=1, label=f"Gaussian: FWHM {fwhm:.2f} km/s\n"
                                                       f"contrast {contrast:.3f}")
     a2.set(xlabel="velocity [km/s]", ylabel="normalised CCF", title="CCF 4400-6000 A")
     a2.legend(fontsize=8, loc="lower left")
