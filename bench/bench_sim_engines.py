@@ -45,30 +45,30 @@ def main():
     setup = get_setup(args.instrument)
     # the methods this instrument supports (no sky fibre or bundle: fewer)
     supported = set(setup.fm.instrument.supported_methods)
-    METHODS = [m for m in ALL_METHODS if m in supported]
+    methods = [m for m in ALL_METHODS if m in supported]
     setup.dv_terms(sorted({c[2] for c in cells}))
     t_setup = time.perf_counter() - t0
     print(f"setup (forward model, CCF operator, covariances, templates): {t_setup:.1f} s")
 
     # fast engine, one call per cell and method (what it costs to answer the same question)
     fast, t_fast = {}, 0.0
-    for m in METHODS:
+    for m in methods:
         for i, (v, s, d) in enumerate(cells):
             t = time.perf_counter()
             fast[m, i] = fast_grid(setup, m, [v], [s], [d])
             t_fast += time.perf_counter() - t
 
-    chi2 = {m: 0.0 for m in METHODS}
-    chi2_sigma = {m: 0.0 for m in METHODS}
+    chi2 = {m: 0.0 for m in methods}
+    chi2_sigma = {m: 0.0 for m in methods}
     t_mc = 0.0
     print(f"\n{'V':>5} {'sky':>5} {'dv':>6} {'method':<18} {'fast bias':>11} {'MC bias':>11} "
           f"{'d/se':>6} {'fast sig':>9} {'MC/fast':>8} {'+-':>5}   (m/s)")
     for i, (v, s, d) in enumerate(cells):
         t = time.perf_counter()
-        samples, rv0 = montecarlo_cell(setup, METHODS, v, s, d, realizations=args.realizations,
+        samples, rv0 = montecarlo_cell(setup, methods, v, s, d, realizations=args.realizations,
                                        seed=args.seed, cell_key=(i,))
         t_mc += time.perf_counter() - t
-        for m in METHODS:
+        for m in methods:
             mc = montecarlo_stats(samples[m], rv0)
             f = fast[m, i]
             z = (mc["bias_ms"] - f.bias_ms.item()) / mc["bias_se_ms"]
@@ -83,30 +83,30 @@ def main():
 
     n = len(cells)
     print("\nchi-square over the cells (dof = number of cells):")
-    for m in METHODS:
+    for m in methods:
         print(f"  {m:<18} bias chi2 = {chi2[m]:6.1f} / {n} (p = {stats.chi2.sf(chi2[m], n):.3f})"
               f"   sigma chi2 = {chi2_sigma[m]:6.1f} / {n} (p = {stats.chi2.sf(chi2_sigma[m], n):.3f})")
     per_cell_mc = t_mc / n
     per_cell_fast = t_fast / n
     print(f"\nMonte Carlo: {t_mc:.1f} s for {n} cells x {args.realizations} realisations "
-          f"(all {len(METHODS)} methods on the same realisations): {per_cell_mc:.2f} s/cell")
-    print(f"fast engine: {t_fast:.3f} s for the same {n} cells x {len(METHODS)} methods "
-          f"(one call each): {per_cell_fast / len(METHODS) * 1e3:.2f} ms per cell and method")
+          f"(all {len(methods)} methods on the same realisations): {per_cell_mc:.2f} s/cell")
+    print(f"fast engine: {t_fast:.3f} s for the same {n} cells x {len(methods)} methods "
+          f"(one call each): {per_cell_fast / len(methods) * 1e3:.2f} ms per cell and method")
     print(f"speed-up, same cells: {t_mc / t_fast:.0f}x "
-          f"(per cell and method: MC {per_cell_mc / len(METHODS):.2f} s vs fast "
-          f"{per_cell_fast / len(METHODS) * 1e3:.2f} ms)")
+          f"(per cell and method: MC {per_cell_mc / len(methods):.2f} s vs fast "
+          f"{per_cell_fast / len(methods) * 1e3:.2f} ms)")
     # on a grid the fast engine amortises: time a paper-grid slice for the amortised figure
     vm = np.arange(6, 12.01, 0.5)
     sk = np.arange(16, 22.01, 0.5)
     dv = np.array(sorted({c[2] for c in cells}))
     t = time.perf_counter()
-    for m in METHODS:
+    for m in methods:
         fast_grid(setup, m, vm, sk, dv)
     t_grid = time.perf_counter() - t
-    n_grid = vm.size * sk.size * dv.size * len(METHODS)
+    n_grid = vm.size * sk.size * dv.size * len(methods)
     print(f"fast engine on a grid: {n_grid} cell-methods in {t_grid:.2f} s = "
           f"{t_grid / n_grid * 1e6:.0f} us each; speed-up vs MC per cell and method: "
-          f"{per_cell_mc / len(METHODS) / (t_grid / n_grid):.0f}x")
+          f"{per_cell_mc / len(methods) / (t_grid / n_grid):.0f}x")
 
 
 if __name__ == "__main__":

@@ -44,16 +44,15 @@ def main(argv=None):
         nights += 1
         allowed = np.asarray(fc.observable) & (np.asarray(fc.moon_sep_deg) > MOON_RULE_DEG)
         total_cm = np.asarray(fc.total_ms) * 100.0
-        parts = []
-        for b in budgets:
-            over = int(np.sum(allowed & (total_cm > b)))
-            totals[b][0] += over
-            totals[b][1] += over > 0
+        over = {b: int(np.sum(allowed & (total_cm > b))) for b in budgets}
+        for b, n in over.items():
+            totals[b][0] += n
+            totals[b][1] += n > 0
             totals[b][2] += int(allowed.sum())
-            parts.append(f"{over:4d} over {b:g} cm/s")
-        if any(int(np.sum(allowed & (total_cm > b))) for b in budgets):
+        if any(over.values()):
             print(f"{night}  Moon {100 * illum:3.0f}%  {int(allowed.sum()):4d} slots with the "
-                  f"Moon > {MOON_RULE_DEG:g} deg:  " + ", ".join(parts))
+                  f"Moon > {MOON_RULE_DEG:g} deg:  "
+                  + ", ".join(f"{n:4d} over {b:g} cm/s" for b, n in over.items()))
     print(f"\n{nights} nights of {args.year} with the Moon 55-98% lit, demo list, NEID HR, "
           f"{args.step_min:g}-min starts, Moon > {MOON_RULE_DEG:g} deg:")
     for b, (over, with_any, slots) in totals.items():
