@@ -200,6 +200,16 @@ def night_sky(targets_key: str, _targets, night: str, site: str, step_min: float
     return slots, SkyModel(site).brightness(_targets, slots)
 
 
+@st.cache_data(show_spinner=False, max_entries=24)
+def night_start_times(night: str, site: str, step_min: float) -> list[str]:
+    """The night's exposure start times as UTC "YYYY-MM-DDTHH:MM" strings, every step_min."""
+    import astropy.units as u
+
+    from skyaware_sched.forecast import night_slots
+
+    return [t[:16] for t in night_slots(night, site, step=step_min * u.min).utc.isot]
+
+
 def table_key(table) -> str:
     return "" if table is None else f"{table.source}:{table.metadata.get('checksum', '')}"
 

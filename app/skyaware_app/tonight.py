@@ -9,7 +9,7 @@ from skyaware_sched.errors import InputError
 
 from . import charts
 from .common import Inputs, current_targets, get_table, missing_table_message, night_sky, \
-    plan_for
+    night_start_times, plan_for
 
 QUEUE_COLUMNS = {"target": "target", "start_utc": "start UTC", "end_utc": "end UTC",
                  "exptime_s": "exp (s)", "altitude_deg": "alt (deg)", "airmass": "airmass",
@@ -64,16 +64,11 @@ def _replan_inputs(inp: Inputs, targets):
     """During the night: re-plan from a time on, without the visits already done (the same
     as ``skyaware-sched queue --now ... --observed ...``). Returns (now ISO or None,
     ((name, 1), ...))."""
-    import astropy.units as u
-
-    from skyaware_sched.forecast import night_slots
-
-    slots = night_slots(inp.night.isoformat(), inp.site, step=REPLAN_STEP_MIN * u.min)
+    options = night_start_times(inp.night.isoformat(), inp.site, float(REPLAN_STEP_MIN))
     with st.expander("Re-plan during the night"):
         active = st.checkbox("Re-plan from a time on", key="replan_on",
                              help="Drops the slots before that time and the visits already "
                                   "observed, and optimises the rest of the night")
-        options = [t[:16] for t in slots.utc.isot]
         start = st.select_slider("From (UTC)", options=options, key="replan_from",
                                  disabled=not active)
         done = st.multiselect("Already observed tonight (one visit each)",
