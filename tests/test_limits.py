@@ -33,6 +33,13 @@ def test_bounds_take_their_edges_and_refuse_the_rest():
 BINARY = bytes(range(256)) * 8
 
 
+def _with_files(argv, tmp_path):
+    """``argv`` with ``{binary}`` (a binary file) and ``{dir}`` (a directory) made real."""
+    (tmp_path / "binary.toml").write_bytes(BINARY)
+    (tmp_path / "dir").mkdir()
+    return [a.format(binary=tmp_path / "binary.toml", dir=tmp_path / "dir") for a in argv]
+
+
 @pytest.mark.parametrize("argv, words", [
     (["queue", "--night", "2027-03-20", "--budget", "inf"], "--budget"),
     (["queue", "--night", "2027-03-20", "--step", "inf"], "--step"),
@@ -56,9 +63,7 @@ BINARY = bytes(range(256)) * 8
 ])
 def test_bad_options_and_files_are_one_line_exit_2_nothing_written(tmp_path, capsys, argv,
                                                                      words):
-    (tmp_path / "binary.toml").write_bytes(BINARY)
-    (tmp_path / "dir").mkdir()
-    argv = [a.format(binary=tmp_path / "binary.toml", dir=tmp_path / "dir") for a in argv]
+    argv = _with_files(argv, tmp_path)
     out = tmp_path / "out"
     assert main(argv + ["--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -79,10 +84,7 @@ def test_bad_options_and_files_are_one_line_exit_2_nothing_written(tmp_path, cap
     (["velocity", "--time", "tomorrow"], "as a time"),
 ])
 def test_commands_without_outputs_refuse_in_one_line(tmp_path, capsys, argv, words):
-    (tmp_path / "binary.toml").write_bytes(BINARY)
-    (tmp_path / "dir").mkdir()
-    argv = [a.format(binary=tmp_path / "binary.toml", dir=tmp_path / "dir") for a in argv]
-    assert main(argv) == 2
+    assert main(_with_files(argv, tmp_path)) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err
     assert "Traceback" not in err[0] and "did not match any of the formats" not in err[0]
