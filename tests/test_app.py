@@ -114,7 +114,7 @@ def test_upload_errors_show_row_and_column(table_dir):
     at = make_app(_test_targets=(bad, "my_targets.csv"))
     at.sidebar.radio(key="target_source").set_value("Upload a file").run()
     assert not at.exception
-    errors = " ".join(e.value for e in at.error)
+    errors = " ".join(e.value for e in at.error).replace("\\", "")  # as rendered: no escapes
     assert "my_targets.csv" in errors and "row **2**" in errors and "dec" in errors
     assert not at.get("vega_lite_chart")
 
@@ -297,3 +297,14 @@ def test_streamlit_refuses_uploads_above_the_app_limit():
     config = tomllib.loads((APP.parent.parent / ".streamlit" / "config.toml").read_text())
     # Streamlit's megabytes are MiB (2**20 bytes; web/server/starlette_routes)
     assert config["server"]["maxUploadSize"] * 2 ** 20 == MAX_UPLOAD_BYTES
+
+
+def test_user_text_in_an_error_is_not_markdown(table_dir):
+    from markdown_it import MarkdownIt  # a CommonMark renderer, only for this test
+
+    bad = b"name,ra,dec,vmag\nstar A,10.0,![x](http://evil.example/p.png),5.0\n"
+    at = make_app(target_source="Upload a file", _test_targets=(bad, "[t](http://x).csv"))
+    (error,) = [e.value for e in at.error]
+    html = MarkdownIt("commonmark").render(error)  # Streamlit's markdown is CommonMark + GFM
+    assert "<img" not in html and "<a " not in html  # no image fetched, no link
+    assert "![x](http://evil.example/p.png)" in html  # the text itself, shown as text

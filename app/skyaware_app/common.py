@@ -28,6 +28,7 @@ from skyaware_sched.errors import InputError
 from skyaware_sched.forecast import night_slots
 from skyaware_sched.instruments import instrument_ids, load_instrument
 from skyaware_sched.nightly import plan_night
+from skyaware_sched.outputs import markdown_text
 from skyaware_sched.sites import load_site, site_ids
 from skyaware_sched.sky import SkyModel
 from skyaware_sched.tables import available_tables as packaged_tables, load_table
@@ -69,18 +70,19 @@ class Inputs:
 # ----------------------------------------------------------------------------- errors
 
 def show_input_error(exc: InputError, *, what: str = "input", file: str | None = None):
-    """Show an InputError in the page: file, row and column, then the reason."""
+    """Show an InputError in the page: file, row and column, then the reason (all of it
+    user text, so made inert Markdown: a cell value cannot become a link or an image)."""
     where = []
     name = file or exc.file
     if name:
-        where.append(f"file **{Path(str(name)).name}**")
+        where.append(f"file **{markdown_text(Path(str(name)).name)}**")
     if exc.row is not None:
         where.append(f"row **{exc.row}**")
     if exc.field is not None:
-        where.append(f"column **{exc.field}**" if exc.row is not None or name
-                     else f"**{exc.field}**")
+        field = markdown_text(exc.field)
+        where.append(f"column **{field}**" if exc.row is not None or name else f"**{field}**")
     head = f"Problem with the {what}" + (" (" + ", ".join(where) + ")" if where else "")
-    st.error(f"{head}: {exc.reason}", icon=":material/error:")
+    st.error(f"{head}: {markdown_text(exc.reason)}", icon=":material/error:")
 
 
 @contextmanager
@@ -94,7 +96,7 @@ def one_line_errors():
         show_input_error(exc)
     except Exception as exc:  # noqa: BLE001 - the app's boundary, as the CLI's main()
         LOG.exception("internal error")
-        message = " ".join(str(exc).split())[:300]
+        message = markdown_text(" ".join(str(exc).split())[:300])
         st.error(f"Internal error ({type(exc).__name__}): {message}. This is a bug; the "
                  "details are in the server log.", icon=":material/error:")
 

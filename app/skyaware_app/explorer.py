@@ -14,6 +14,7 @@ from astropy.time import Time
 from skyaware_sched.errors import InputError
 from skyaware_sched.feasibility import danger_band as feasibility_danger_band
 from skyaware_sched.forecast import forecast_exposures
+from skyaware_sched.outputs import markdown_text
 from skyaware_sched.sites import load_site
 from skyaware_sched.velocity import dv_by_source
 
@@ -133,12 +134,13 @@ def _tonight(inp: Inputs, plan, name: str):
     fc = plan.forecast
     fnames = list(np.asarray(fc.targets.names))
     if name not in fnames:
-        st.info(f"{name} is not in tonight's forecast (no visits requested).")
+        st.info(f"{markdown_text(name)} is not in tonight's forecast (no visits requested).")
         return
     k = fnames.index(name)
     obs = np.asarray(fc.observable[k])
     if not obs.any():
-        st.info(f"{name} is not observable on the night of {inp.night} at {inp.site}.")
+        st.info(f"{markdown_text(name)} is not observable on the night of {inp.night} at "
+                f"{inp.site}.")
         return
     st.altair_chart(charts.contamination_vs_time(
         fc.starts, {"|bias| + sigma": fc.total_ms[k], "|bias|": fc.bias_ms[k],
