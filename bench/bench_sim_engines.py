@@ -3,7 +3,11 @@
 Runs >= 20 (V, sky, dv) cells, faint-star and bright-sky corners included, Monte Carlo at
 >= 1000 realisations of the full spectra (every method on the same realisations), and
 prints per cell and method: the bias difference in Monte-Carlo standard errors, the sigma
-ratio (MC / fast, with its standard error), a chi-square over the cells, and the speed-up.
+and correction-noise ratios (MC / fast, with their standard error), chi-squares over the
+cells (and per cell) for bias, sigma and correction noise, and the speed-up. Monte Carlo
+measures sigma as std(RV with the correction's own noise taken out - RV without) and the
+correction noise as std(RV with all noise - that), on the same realisations
+(engines.montecarlo_cell), so each is checked on its own.
 
     python bench/bench_sim_engines.py [--realizations 1000] [--cells 20] [--seed 0]
 """
@@ -60,9 +64,12 @@ def main():
 
     chi2 = {m: 0.0 for m in methods}
     chi2_sigma = {m: 0.0 for m in methods}
+    chi2_corr = {m: 0.0 for m in methods}
+    n_corr = {m: 0 for m in methods}
     t_mc = 0.0
     print(f"\n{'V':>5} {'sky':>5} {'dv':>6} {'method':<18} {'fast bias':>11} {'MC bias':>11} "
-          f"{'d/se':>6} {'fast sig':>9} {'MC/fast':>8} {'+-':>5}   (m/s)")
+          f"{'d/se':>6} {'fast sig':>9} {'MC/fast':>8} {'fast corr':>9} {'MC/fast':>8} "
+          f"{'+-':>5}   (m/s)")
     for i, (v, s, d) in enumerate(cells):
         t = time.perf_counter()
         samples, rv0 = montecarlo_cell(setup, methods, v, s, d, realizations=args.realizations,
@@ -76,16 +83,30 @@ def main():
             z_s = (mc["sigma_ms"] - f.sigma_ms.item()) / mc["sigma_se_ms"]
             chi2[m] += z ** 2
             chi2_sigma[m] += z_s ** 2
+            fc = f.correction_noise_ms.item()
+            if fc > 0:   # none: exactly 0 in both engines
+                z_c = (mc["correction_noise_ms"] - fc) / mc["correction_noise_se_ms"]
+                chi2_corr[m] += z_c ** 2
+                n_corr[m] += 1
+                corr = f"{fc:9.5f} {mc['correction_noise_ms'] / fc:8.4f}"
+            else:
+                corr = f"{fc:9.5f} {'(0 = ' + format(mc['correction_noise_ms'], 'g') + ')':>8}"
             print(f"{v:5.1f} {s:5.1f} {d:6.1f} {m:<18} {f.bias_ms.item():11.5f} "
                   f"{mc['bias_ms']:11.5f} {z:6.2f} {f.sigma_ms.item():9.5f} {ratio:8.4f} "
-                  f"{1 / np.sqrt(2 * (mc['n'] - 1)):5.3f}")
+                  f"{corr} {1 / np.sqrt(2 * (mc['n'] - 1)):5.3f}")
         print(f"  cell {i + 1}/{len(cells)}: MC {time.perf_counter() - t:.1f} s", flush=True)
 
     n = len(cells)
-    print("\nchi-square over the cells (dof = number of cells):")
+    print("\nchi-square over the cells (dof = number of cells; per cell = chi2 / dof):")
     for m in methods:
-        print(f"  {m:<18} bias chi2 = {chi2[m]:6.1f} / {n} (p = {stats.chi2.sf(chi2[m], n):.3f})"
-              f"   sigma chi2 = {chi2_sigma[m]:6.1f} / {n} (p = {stats.chi2.sf(chi2_sigma[m], n):.3f})")
+        line = (f"  {m:<18} bias {chi2[m]:6.1f} / {n} = {chi2[m] / n:4.2f} "
+                f"(p = {stats.chi2.sf(chi2[m], n):.3f})   sigma {chi2_sigma[m]:6.1f} / {n} = "
+                f"{chi2_sigma[m] / n:4.2f} (p = {stats.chi2.sf(chi2_sigma[m], n):.3f})")
+        k = n_corr[m]
+        line += (f"   correction noise {chi2_corr[m]:6.1f} / {k} = {chi2_corr[m] / k:4.2f} "
+                 f"(p = {stats.chi2.sf(chi2_corr[m], k):.3f})" if k else
+                 "   correction noise: 0 in both engines")
+        print(line)
     per_cell_mc = t_mc / n
     per_cell_fast = t_fast / n
     print(f"\nMonte Carlo: {t_mc:.1f} s for {n} cells x {args.realizations} realisations "

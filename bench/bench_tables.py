@@ -30,7 +30,7 @@ def synthetic_table():
     floor = np.sqrt(2.5e-3 * 10 ** (0.4 * vmag) + 4e-8 * 10 ** (0.8 * vmag))
     arrays, meta = assemble_table(
         instrument="synthetic", method="none", vmag=vmag, sky_sb=sky, dv_kms=dv, bias_ms=bias,
-        variances_ms2={"var_sky_photon_ms2": var_sky, "var_read_ms2": var_read},
+        variances_ms2={"var_sky_photon_ms2": var_sky, "var_correction_read_ms2": var_read},
         floor_ms=floor, exptime_s=1200.0, simulator={}, engine="analytic-test", seed=0,
         realizations=0, source="analytic-test (benchmark only)")
     return ErrorTable(arrays, meta)
@@ -40,7 +40,7 @@ def scipy_lookup(table, rgis, V, S, D):
     pts = np.stack([np.clip(V, table.vmag[0], table.vmag[-1]),
                     np.clip(S, table.sky_sb[0], table.sky_sb[-1]),
                     np.clip(D, table.dv_kms[0], table.dv_kms[-1])], axis=1)
-    var = np.zeros(V.size)
+    var = {"sigma": np.zeros(V.size), "correction_noise": np.zeros(V.size)}
     bias = None
     for name, rgi in rgis.items():
         f = table.fields[name]
@@ -52,9 +52,10 @@ def scipy_lookup(table, rgis, V, S, D):
         if name == "bias_norm":
             bias = np.where(np.abs(D) > table.dv_kms[-1], 0.0, val)
         else:
-            var += val
-    sigma = np.sqrt(var)
-    return bias, sigma, np.abs(bias) + sigma
+            var[f["part"]] += val
+    sigma = np.sqrt(var["sigma"])
+    correction = np.sqrt(var["correction_noise"])
+    return bias, sigma, np.abs(bias) + sigma, correction
 
 
 def best_of(fn, repeat):
@@ -100,10 +101,12 @@ def main(argv=None):
     t_scipy, c_scipy = best_of(lambda: scipy_lookup(table, rgis, V, S, D),
                                max(1, args.repeat // 2))
     ours = table.lookup(V, S, D)
-    ref_bias, ref_sigma, _ = scipy_lookup(table, rgis, V, S, D)
+    ref_bias, ref_sigma, _, ref_corr = scipy_lookup(table, rgis, V, S, D)
     scale = np.nanmax(np.abs(ref_bias))
     rel_b = np.nanmax(np.abs(ours.bias_ms - ref_bias)) / scale
     rel_s = np.nanmedian(np.abs(ours.sigma_ms / ref_sigma - 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel_c = np.nanmedian(np.abs(ours.correction_noise_ms / ref_corr - 1))
     shape = "x".join(str(s) for s in table.shape)
     print(f"table: {label}, grid {shape}, fields {list(table.fields)}")
     print(f"query: {n} random points (V 0-16, sky 14-24, dv -60..60 km/s)")
@@ -121,6 +124,8 @@ def main(argv=None):
           f"bias (float32 vs float64)")
     print(f"sigma vs scipy: median relative difference {rel_s:.1e} (scipy interpolates the "
           f"stored variance fields trilinearly, the table in log across V and sky)")
+    print(f"correction noise vs scipy: median relative difference {rel_c:.1e} (nan: the "
+          f"table has none)")
 
 
 if __name__ == "__main__":

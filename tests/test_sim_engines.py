@@ -80,9 +80,13 @@ def test_fast_agrees_with_montecarlo(setup, vmag, sky, dv):
         mc = montecarlo_stats(samples[m], rv0)
         fast = fast_grid(setup, m, [vmag], [sky], [dv])
         fb, fs, ff = fast.bias_ms.item(), fast.sigma_ms.item(), fast.floor_ms.item()
+        fc = fast.correction_noise_ms.item()
         assert abs(mc["bias_ms"] - fb) < 5 * mc["bias_se_ms"] + 1e-3 * abs(fb), m
         assert abs(mc["sigma_ms"] - fs) < 5 * mc["sigma_se_ms"], m
+        assert abs(mc["correction_noise_ms"] - fc) < 5 * mc["correction_noise_se_ms"] + 1e-12, m
         assert abs(mc["floor_ms"] - ff) < 5 * mc["floor_se_ms"], m
+        if m == "none":
+            assert mc["correction_noise_ms"] == 0.0 and fc == 0.0
 
 
 def test_montecarlo_is_deterministic_and_worker_independent(setup):
@@ -103,16 +107,75 @@ def test_bias_depends_on_star_sky_differential_only(setup):
     assert np.allclose(g.bias_ms, g2.bias_ms, rtol=1e-9)
 
 
+def _floor_parts(setup, vmag):
+    """(photon, read) parts of the floor variance, (m/s)^2, from the floor alone at two
+    exposure times (photon variance ~ 1/t, read ~ 1/t^2): f1^2 = P + R, f4^2 = P/4 + R/16."""
+    f1 = fast_grid(setup, "none", [vmag], [30.0], [0.0]).floor_ms.item() ** 2
+    f4 = fast_grid(setup, "none", [vmag], [30.0], [0.0], exptime_s=4800.0).floor_ms.item() ** 2
+    photon = (16.0 * f4 - f1) / 3.0
+    return photon, f1 - photon
+
+
+def test_noise_split_matches_hand_computed_limits(setup):
+    """Independent expectations for sigma and the correction noise (DESIGN.md), at a tiny
+    flux ratio rho where the fit's gradient is the star's. The fake sky spectrum is 1.9 x
+    the star's at dv = 0, so the sky's photon variance in one fibre is 1.9 rho x the floor's
+    photon part P; the sky fibre, read out like the science fibre, repeats the floor's read
+    part R; the bundle's read noise mis-scales the subtracted model by its relative error
+    sqrt(r_b) / counts, times the bias it removes."""
+    vmag, sky = 10.0, 26.0
+    rho = 10 ** (-0.4 * (sky - vmag))
+    photon, read = _floor_parts(setup, vmag)
+    assert photon > 0 and read > 0
+    none = fast_grid(setup, "none", [vmag], [sky], [0.0, 3.9])
+    assert none.sigma_ms[0, 0, 0] ** 2 == pytest.approx(1.9 * rho * photon, rel=1e-3)
+    assert np.all(none.correction_noise_ms == 0.0)
+    sub = fast_grid(setup, "ccf_subtraction", [vmag], [sky], [0.0])
+    assert sub.sigma_ms.item() ** 2 == pytest.approx(2 * 1.9 * rho * photon, rel=1e-3)
+    assert sub.correction_noise_ms.item() ** 2 == pytest.approx(read, rel=1e-3)
+    broad = fast_grid(setup, "broadband", [vmag], [sky], [3.9])
+    counts = 3e11 * 10 ** (-0.4 * sky)
+    expected = abs(none.bias_ms[0, 0, 1]) * np.sqrt(2e6) / counts
+    assert broad.correction_noise_ms.item() == pytest.approx(expected, rel=1e-3)
+    # the correction noise does not depend on the sky; sigma vanishes with it
+    faint = fast_grid(setup, "ccf_subtraction", [vmag], [sky + 5.0], [0.0])
+    assert faint.correction_noise_ms.item() == pytest.approx(sub.correction_noise_ms.item(),
+                                                             rel=1e-6)
+    assert faint.sigma_ms.item() ** 2 == pytest.approx(sub.sigma_ms.item() ** 2 / 100, rel=1e-3)
+
+
 @pytest.mark.parametrize("method", METHODS)
-def test_variance_components_and_exposure_scaling(setup, method):
-    """Components add up to sigma^2 and follow the documented 1/t and 1/t^2 laws."""
+def test_exposure_time_laws(setup, method):
+    """Direct runs at 4x the exposure follow the documented laws (photon terms ~1/t, read
+    terms ~1/t^2) for sigma and for the correction noise."""
     g1 = fast_grid(setup, method, [9.0, 11.5], [17.0, 20.0], [-4.0, 8.0])
-    total = g1.var_sky_photon_ms2 + g1.var_read_ms2 + g1.var_star_ms2
-    assert np.allclose(total, g1.sigma_ms ** 2, rtol=1e-10)
     g4 = fast_grid(setup, method, [9.0, 11.5], [17.0, 20.0], [-4.0, 8.0], exptime_s=4800.0)
     f = 1200.0 / 4800.0
     pred = (g1.var_sky_photon_ms2 + g1.var_star_ms2) * f + g1.var_read_ms2 * f ** 2
     assert np.allclose(g4.sigma_ms ** 2, pred, rtol=1e-8)
+    pred = g1.var_correction_star_ms2 * f + g1.var_correction_read_ms2 * f ** 2
+    assert np.allclose(g4.correction_noise_ms ** 2, pred, rtol=1e-8, atol=1e-30)
+
+
+def test_leaked_star_light_is_correction_noise():
+    """Star light leaked into the sky fibre (fraction eps) adds its photon noise whatever the
+    sky: correction noise. Subtracting eps x the star's CCF also scales the corrected peak
+    by (1 - eps), so the paired star noise changes by eps / (1 - eps) x the floor (a term
+    that does not vanish with the sky, 1e-3 of the floor here). Monte Carlo agrees."""
+    eps = 1e-3
+    st = Setup(FakeForwardModel(leak=eps))
+    clean = fast_grid(Setup(FakeForwardModel()), "ccf_subtraction", [8.0], [22.0], [3.9])
+    leaky = fast_grid(st, "ccf_subtraction", [8.0], [22.0], [3.9])
+    assert clean.var_correction_star_ms2.item() == 0.0
+    assert leaky.var_correction_star_ms2.item() > 0
+    paired = np.sqrt(leaky.sigma_ms.item() ** 2 - clean.sigma_ms.item() ** 2)
+    assert paired == pytest.approx(eps / (1 - eps) * leaky.floor_ms.item(), rel=0.03)
+    samples, rv0 = montecarlo_cell(st, ["ccf_subtraction"], 8.0, 22.0, 3.9, realizations=200,
+                                   seed=11, cell_key=(2,))
+    mc = montecarlo_stats(samples["ccf_subtraction"], rv0)
+    fc = leaky.correction_noise_ms.item()
+    assert abs(mc["correction_noise_ms"] - fc) < 5 * mc["correction_noise_se_ms"]
+    assert abs(mc["sigma_ms"] - leaky.sigma_ms.item()) < 5 * mc["sigma_se_ms"]
 
 
 def test_ideal_ccf_subtraction_cancels_the_mean(setup):
@@ -156,10 +219,10 @@ def test_peak_pulling_matches_the_analytic_law(setup):
 
 
 def test_montecarlo_grid_and_bad_input(setup):
-    g = montecarlo_grid(setup, "none", [10.0], [18.0], [4.0], realizations=20, seed=1)
+    g = montecarlo_grid(setup, "ccf_subtraction", [10.0], [18.0], [4.0], realizations=20,
+                        seed=1)
     assert g.bias_ms.shape == (1, 1, 1) and np.isfinite(g.sigma_ms).all()
-    assert np.isclose(g.var_sky_photon_ms2 + g.var_read_ms2 + g.var_star_ms2,
-                      g.sigma_ms ** 2).all()
+    assert np.isfinite(g.correction_noise_ms).all() and g.correction_noise_ms.item() > 0
     with pytest.raises(InputError):
         fast_grid(setup, "magic", [10.0], [18.0], [4.0])
     with pytest.raises(InputError):

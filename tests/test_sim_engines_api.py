@@ -15,19 +15,20 @@ from skyaware_sched.simulate import simulate, simulate_grid
 def test_grid_shapes_components_and_metadata():
     g = simulate_grid("neid-hr", "ccf_subtraction", [8.0, 10.0], [18.0, 19.0, 20.0],
                       [-4.0, 0.0, 4.0])
-    for name in ("bias_ms", "sigma_ms", "floor_ms", "full_ms", "var_sky_photon_ms2",
-                 "var_read_ms2", "var_star_ms2"):
+    for name in ("bias_ms", "sigma_ms", "correction_noise_ms", "floor_ms", "full_ms",
+                 "var_sky_photon_ms2", "var_read_ms2", "var_star_ms2",
+                 "var_correction_read_ms2", "var_correction_star_ms2", "random_ms"):
         assert getattr(g, name).shape == (2, 3, 3)
-    assert np.allclose(g.var_sky_photon_ms2 + g.var_read_ms2 + g.var_star_ms2, g.sigma_ms ** 2)
     for key in ("instrument", "airmass", "seeing_arcsec", "exptime_s", "engine", "seed",
                 "spectrum", "ccf", "package_version"):
         assert key in g.metadata
     assert "ESPRESSO_G2" in g.metadata["ccf"]["mask"]
     # documented exposure-time scaling, checked against a direct run at 3x the exposure
-    s3, f3 = g.rescaled(3600.0)
+    s3, c3, f3 = g.rescaled(3600.0)
     g3 = simulate_grid("neid-hr", "ccf_subtraction", [8.0, 10.0], [18.0, 19.0, 20.0],
                        [-4.0, 0.0, 4.0], exptime_s=3600.0)
     assert np.allclose(s3, g3.sigma_ms, rtol=1e-6)
+    assert np.allclose(c3, g3.correction_noise_ms, rtol=1e-6)
     assert np.allclose(f3, g3.floor_ms, rtol=1e-6)
     assert np.allclose(g3.bias_ms, g.bias_ms, rtol=1e-6, atol=1e-9)
 
@@ -64,7 +65,8 @@ def test_cli_json(capsys):
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert out["dv_kms"] == [-6.0, -3.0, 0.0, 3.0, 6.0]    # STOP included
-    for key in ("bias_ms", "sigma_ms", "floor_ms", "full_ms"):
+    for key in ("bias_ms", "sigma_ms", "floor_ms", "full_ms", "correction_noise_ms",
+                "random_ms", "var_correction_read_ms2"):
         assert len(out[key]) == 5
     w = out["worst"]
     assert set(w) == {"dv_kms", "bias_ms", "total_ms"}

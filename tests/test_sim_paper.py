@@ -5,8 +5,10 @@ Metrics (docs/simulation.md explains the choice):
 * uncorrected and model-subtraction errors: the contamination error |bias| + sigma, worst
   over dv (the paper's Fig. 5 bottom-left "isolated" error and Fig. 7 right);
 * CCF subtraction (paper Fig. 7 left): the paper's residual is the mean RV shift over 1000
-  realisations; with an ideal sky fibre the true mean shift is zero and what a 1000-
-  realisation run measures is sqrt(bias^2 + sigma^2 / 1000) (rms), which we compare.
+  realisations ("does not include the photon or read noise contribution"); with an ideal
+  sky fibre the true mean shift is zero and what a 1000-realisation run measures is its
+  standard error, sqrt(bias^2 + (sigma^2 + correction_noise^2) / 1000) (rms), which we
+  compare. What the budget consumes (|bias| + sigma, DESIGN.md) is tested on its own.
 """
 from __future__ import annotations
 
@@ -169,11 +171,38 @@ def test_uncorrected_levels(grids):
     assert 50.0 < worst.max() < 200.0                    # paper: ~100 m/s
 
 
-def test_ccf_subtraction_levels(grids):
+def test_ccf_subtraction_mean_shift_a_1000_realisation_run_measures(grids):
+    """Paper Fig. 7 (left) plots the mean shift of 1000 realisations: with an ideal sky fibre
+    the true shift is 0, so the run measures its standard error, all noise of the paired
+    difference (sky photons and the sky fibre's read noise) over sqrt(1000)."""
     g = grids["ccf_subtraction"]
-    paper_metric = np.sqrt(g.bias_ms ** 2 + g.sigma_ms ** 2 / 1000).max(-1)
-    assert 0.05 < paper_metric.max() < 0.2                # paper: ~10 cm/s worst
-    assert paper_metric[V < 8.5].max() < 0.01             # paper: < 1 cm/s for V < 8.5
+    scatter2 = g.sigma_ms ** 2 + g.correction_noise_ms ** 2
+    measured = np.sqrt(g.bias_ms ** 2 + scatter2 / 1000).max(-1)
+    assert 0.05 < measured.max() < 0.2                    # paper: ~10 cm/s worst
+    assert measured[V < 8.5].max() < 0.01                 # paper: < 1 cm/s for V < 8.5
+
+
+def test_what_the_budget_consumes_with_ccf_subtraction(grids):
+    """The budget acts on |bias| + sigma (DESIGN.md). With an ideal sky fibre the bias is 0
+    and sigma is the sky's photon noise, once in the science fibre (as uncorrected, far
+    from the star's lines where the fit is unchanged) and again in the sky fibre: sqrt(2) x
+    the uncorrected sky-photon scatter, growing with the sky. The sky fibre's read noise is
+    not consumed: it is the correction noise, the floor's read part again (the sky fibre is
+    read out like the science fibre), whatever the sky."""
+    sub, none = grids["ccf_subtraction"], grids["none"]
+    far = np.argmin(np.abs(DV_CORR - 30.0))
+    far_none = np.argmin(np.abs(DV - 30.0))
+    assert np.allclose(sub.bias_ms, 0.0, atol=1e-6)
+    single = np.sqrt(none.var_sky_photon_ms2[..., far_none])
+    assert np.allclose(sub.contamination_ms[..., far], np.sqrt(2) * single, rtol=0.02)
+    photon_fraction = np.asarray(sub.metadata["floor_photon_fraction"])[:, None]
+    read_floor = sub.floor_ms[..., far] * np.sqrt(1 - photon_fraction)
+    assert np.allclose(sub.correction_noise_ms[..., far], read_floor, rtol=1e-3)
+    # V = 12: under the darkest sky of the grid the budget (10 cm/s) holds although the
+    # correction adds 1.8 m/s of random noise; under the brightest it is ~1 m/s
+    i12 = np.argmin(np.abs(V - 12.0))
+    assert sub.contamination_ms[i12, -1].max() < 0.1 < sub.correction_noise_ms[i12, -1].min()
+    assert 0.7 < sub.contamination_ms[i12, 0].max() < 1.5
 
 
 def test_model_subtraction_level(grids):
@@ -203,3 +232,6 @@ def test_fast_matches_montecarlo_on_the_real_chain(setup, vmag, sky, dv):
         assert abs(mc["bias_ms"] - fast.bias_ms.item()) < (5 * mc["bias_se_ms"]
                                                             + 0.01 * abs(fast.bias_ms.item()))
         assert abs(mc["sigma_ms"] / fast.sigma_ms.item() - 1) < 5 / np.sqrt(2 * 39)
+        if m != "none":
+            assert abs(mc["correction_noise_ms"] / fast.correction_noise_ms.item() - 1) \
+                < 5 / np.sqrt(2 * 39)

@@ -61,6 +61,26 @@ def test_table_vs_direct_simulator_off_grid(small_table):
     assert np.max(np.abs(res.floor_ms / direct.floor_ms[0, 0] - 1)) <= 1e-3
 
 
+def test_corrected_table_keeps_sigma_and_correction_noise_apart():
+    """A ccf_subtraction table: sigma (sky photons in both fibres) and the correction noise
+    (the sky fibre's read noise) each agree with direct calls off the grid, at two exposure
+    times (sigma ~ 1/t, read noise ~ 1/t^2 in variance)."""
+    arrays, meta = build_table(INSTRUMENT, "ccf_subtraction", small_config(), max_workers=1)
+    table = ErrorTable(arrays, meta)
+    parts = {f["quantity"]: f["part"] for f in meta["fields"]}
+    assert parts["var_sky_photon_ms2"] == "sigma"
+    assert parts["var_correction_read_ms2"] == "correction_noise"
+    V, S = 8.4, 18.7
+    dv = np.array([-3.9, 0.4, 4.1, 10.5])
+    for t in (None, 300.0):
+        direct = simulate_grid(INSTRUMENT, "ccf_subtraction", [V], [S], dv, exptime_s=t)
+        res = table.lookup(V, S, dv, exptime_s=t)
+        assert np.allclose(res.sigma_ms, direct.sigma_ms[0, 0], rtol=TOL_SIGMA_REL)
+        assert np.allclose(res.correction_noise_ms, direct.correction_noise_ms[0, 0],
+                           rtol=TOL_SIGMA_REL)
+        assert np.allclose(res.random_ms, direct.random_ms[0, 0], rtol=TOL_SIGMA_REL)
+
+
 def test_bias_antisymmetric_in_dv(small_table):
     dv = np.linspace(0.5, 8.0, 31)
     plus = small_table.lookup(8.0, 19.0, dv).bias_ms
@@ -114,7 +134,9 @@ class _NoisySimulator:
         return SimpleNamespace(
             bias_ms=rng.normal(size=shape), var_sky_photon_ms2=vs, var_read_ms2=vr,
             var_star_ms2=np.zeros(shape), sigma_ms=np.sqrt(vs + vr),
-            floor_ms=np.ones(shape), metadata={"exptime_s": 1200.0, "seed": seed})
+            var_correction_read_ms2=np.zeros(shape), var_correction_star_ms2=np.zeros(shape),
+            correction_noise_ms=np.zeros(shape), floor_ms=np.ones(shape),
+            metadata={"exptime_s": 1200.0, "seed": seed})
 
 
 def test_seeds_reach_every_chunk_the_same_way_locally_and_on_dask(monkeypatch):
@@ -162,7 +184,7 @@ def test_exptime_and_nonsolar_rescaling_match_the_simulator(small_table):
         assert np.allclose(res.bias_ms, direct.bias_ms[0, 0], rtol=1e-3)
     grid = simulate_grid(INSTRUMENT, "none", np.array([V]), np.array([S]), dv, engine="fast")
     ratio = 10 ** (-0.4 * (20.5 - S))
-    sigma_ref, floor_ref = grid.rescaled(600.0, nonsolar_ratio=ratio)
+    sigma_ref, _, floor_ref = grid.rescaled(600.0, nonsolar_ratio=ratio)
     res = small_table.lookup(V, S, dv, exptime_s=600.0, nonsolar_sb=20.5)
     assert np.allclose(res.sigma_ms, sigma_ref[0, 0], rtol=1e-3)
     assert np.allclose(res.floor_ms, floor_ref[0, 0], rtol=1e-3)

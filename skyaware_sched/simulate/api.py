@@ -1,36 +1,51 @@
 """Simulator grid API (docs/dev/interfaces.md, "Simulator grid API"): ``simulate_grid`` and
 ``simulate``.
 
-Definitions (docs/DESIGN.md): *bias* = mean of (RV with contamination and correction - RV
-without contamination), the star's photon noise and the science fibre's read noise paired
-(the same realisation in both); *sigma* = the standard deviation of that difference (sky
-photons in the science fibre, sky-fibre photons and read noise, bundle noise, and the
-change of the fit's response to the star's own noise); *floor* = the standard deviation of
-the RV without contamination (the star's photon + read noise); *contamination error* =
-|bias| + sigma; *full* = the paper's figure (Roy et al. 2020 Fig. 5 top): |mean(RV - true)|
-+ std(RV), with all noise and the contamination, where "true" is the RV measured on the
-noiseless uncontaminated spectrum (the pipeline's zero point).
+Definitions (DESIGN.md, "Words used everywhere"), per exposure:
 
-Variance components, (m/s)^2, add up to sigma_ms**2 at the simulated exposure time t_sim
-(metadata["exptime_s"]):
+* *bias* = mean of (RV with contamination and correction - RV without contamination), the
+  star's photon noise and the science fibre's read noise paired (the same realisation in
+  both); signed, > 0 toward +dv;
+* *sigma* = the scatter that the solar-type sky itself adds: its photons in the science
+  fibre and in the sky-fibre or bundle signal a correction subtracts, and the paired change
+  of the star's own noise through the changed fit. It vanishes with the sky;
+* *correction noise* = what a correction adds whatever the sky: the sky fibre's or bundle's
+  read noise, leaked star photons (for ``model_subtraction`` through its continuum
+  estimate). It goes with the floor, in quadrature;
+* *floor* = the standard deviation of the RV without contamination (star photon + read);
+* *contamination error* = |bias| + sigma, what the budget applies to;
+* the exposure's RV error: systematic |bias|, random sqrt(floor^2 + correction_noise^2 +
+  sigma^2) (:attr:`random_ms`);
+* *full* = the paper's figure (Roy et al. 2020 Fig. 5 top): |mean(RV - true)| + std(RV),
+  with all noise and the contamination, "true" being the RV measured on the noiseless
+  uncontaminated spectrum (the pipeline's zero point).
+
+Variance components, (m/s)^2, at the simulated exposure time t_sim (metadata["exptime_s"]);
+sigma_ms**2 is the sum of the first three, correction_noise_ms**2 of the last two:
 
 * ``var_sky_photon_ms2``: photon noise of the solar-type sky (science fibre, sky fibre,
-  bundle). Scales as t_sim / t at fixed magnitudes, and linearly with the sky flux at a fixed
-  star flux. The photon noise of a *non-solar* sky (airglow, city light) of flux ratio
-  r = 10**(-0.4 (sb_nonsolar - sb_solar)) to the solar sky adds ``r * var_sky_photon_ms2``
-  (its continuum photon noise, to first order; its lines do not correlate with the mask).
-* ``var_read_ms2``: read noise of the sky fibre and bundle (and the paired science-fibre
-  read noise seen through the change of the fit gradient). Scales as (t_sim / t)**2.
-* ``var_star_ms2``: star photons, where a correction mixes them in (star light leaking
-  into the sky fibre; the change of the gradient). Scales as t_sim / t.
+  bundle): ~ F_sky / F_star^2 / t. The photon noise of a *non-solar* sky (airglow, city
+  light) of flux ratio r = 10**(-0.4 (sb_nonsolar - sb_solar)) to the solar sky adds
+  ``r * var_sky_photon_ms2`` (its continuum photon noise, to first order; its lines do not
+  correlate with the mask);
+* ``var_read_ms2``: the science fibre's read noise seen through the change of the fit
+  gradient (paired): ~ rho^2 / F_star^2 / t^2 uncorrected;
+* ``var_star_ms2``: the star's photons seen through the change of the gradient (paired):
+  ~ rho^2 / F_star / t uncorrected;
+* ``var_correction_read_ms2``: the sky fibre's and bundle's read noise: ~ 1 / F_star^2 /
+  t^2, independent of the sky;
+* ``var_correction_star_ms2``: star photons leaked into the sky fibre: ~ 1 / F_star / t.
 
 So sigma(t)**2 = (var_sky_photon_ms2 (1 + r) + var_star_ms2) t_sim/t + var_read_ms2
-(t_sim/t)**2; the bias does not depend on t (it depends on sky_sb - V and dv only), and
-floor(t)**2 scales like photon + read noise too (see :meth:`SimulationGrid.rescaled`).
+(t_sim/t)**2 and correction_noise(t)**2 = var_correction_star_ms2 t_sim/t +
+var_correction_read_ms2 (t_sim/t)**2; the bias does not depend on t (it depends on
+sky_sb - V and dv only), and floor(t)**2 scales like photon + read noise too
+(:meth:`SimulationGrid.rescaled`).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,11 +54,17 @@ from ..errors import InputError
 from ..limits import REALIZATIONS, SIMULATION_CELLS, check, check_count
 from .corrections import METHODS, check_method
 from .ccf import PIPELINE_SCHEME
-from .engines import ENGINES, Setup, fast_grid, montecarlo_grid
+from .engines import (CORRECTION_COMPONENTS, ENGINES, SIGMA_COMPONENTS, Setup, fast_grid,
+                      montecarlo_grid)
 from .forward import ForwardModel
 
 _SETUP_CACHE: dict = {}
 _CACHE_SIZE = 4
+
+
+#: per-cell arrays of a simulation output, in the order of its fields
+ARRAY_FIELDS = ("bias_ms", "sigma_ms", "correction_noise_ms", "floor_ms", "full_ms",
+                *SIGMA_COMPONENTS, *CORRECTION_COMPONENTS)
 
 
 @dataclass
@@ -58,19 +79,36 @@ class _SimulationOutput:
     dv_kms: np.ndarray
     bias_ms: np.ndarray
     sigma_ms: np.ndarray
+    correction_noise_ms: np.ndarray
     floor_ms: np.ndarray
     full_ms: np.ndarray
     var_sky_photon_ms2: np.ndarray
     var_read_ms2: np.ndarray
     var_star_ms2: np.ndarray
+    var_correction_read_ms2: np.ndarray
+    var_correction_star_ms2: np.ndarray
     metadata: dict = field(default_factory=dict)
     bias_se_ms: np.ndarray | None = None
     sigma_se_ms: np.ndarray | None = None
+    correction_noise_se_ms: np.ndarray | None = None
 
     @property
     def contamination_ms(self) -> np.ndarray:
-        """|bias| + sigma, the quantity the budget applies to."""
+        """|bias| + sigma, the contamination error the budget applies to."""
         return np.abs(self.bias_ms) + self.sigma_ms
+
+    @property
+    def random_ms(self) -> np.ndarray:
+        """The exposure's random RV error, sqrt(floor^2 + correction_noise^2 + sigma^2)."""
+        return np.sqrt(self.floor_ms ** 2 + self.correction_noise_ms ** 2 + self.sigma_ms ** 2)
+
+
+class Rescaled(NamedTuple):
+    """:meth:`SimulationGrid.rescaled`: the noise terms at another exposure time (m/s)."""
+
+    sigma_ms: np.ndarray
+    correction_noise_ms: np.ndarray
+    floor_ms: np.ndarray
 
 
 @dataclass
@@ -83,16 +121,18 @@ class SimulationGrid(_SimulationOutput):
         i = np.argmax(q, axis=-1)
         return np.take_along_axis(q, i[..., None], -1)[..., 0], self.dv_kms[i]
 
-    def rescaled(self, exptime_s: float, nonsolar_ratio=0.0):
-        """(sigma_ms, floor_ms) for another exposure time (s) and an added non-solar sky of
-        flux ratio ``nonsolar_ratio`` to the solar sky (see the module docstring)."""
+    def rescaled(self, exptime_s: float, nonsolar_ratio=0.0) -> Rescaled:
+        """(sigma_ms, correction_noise_ms, floor_ms) for another exposure time (s) and an
+        added non-solar sky of flux ratio ``nonsolar_ratio`` to the solar sky (see the
+        module docstring)."""
         f = float(self.metadata["exptime_s"]) / float(exptime_s)
         var = ((self.var_sky_photon_ms2 * (1 + np.asarray(nonsolar_ratio)) + self.var_star_ms2)
                * f + self.var_read_ms2 * f ** 2)
+        corr = self.var_correction_star_ms2 * f + self.var_correction_read_ms2 * f ** 2
         frac = np.asarray(self.metadata["floor_photon_fraction"], dtype=float)
         frac = frac.reshape(frac.shape + (1,) * (self.floor_ms.ndim - frac.ndim))
         fl2 = (frac * f + (1 - frac) * f ** 2) * self.floor_ms ** 2
-        return np.sqrt(var), np.sqrt(fl2)
+        return Rescaled(np.sqrt(var), np.sqrt(corr), np.sqrt(fl2))
 
 
 @dataclass
@@ -108,14 +148,14 @@ class SimulationResult(_SimulationOutput):
 
     def as_dict(self) -> dict:
         out = {"instrument": self.instrument, "method": self.method, "engine": self.engine,
-               "vmag": self.vmag, "sky_sb": self.sky_sb, "dv_kms": self.dv_kms,
-               "bias_ms": self.bias_ms, "sigma_ms": self.sigma_ms, "floor_ms": self.floor_ms,
-               "full_ms": self.full_ms, "var_sky_photon_ms2": self.var_sky_photon_ms2,
-               "var_read_ms2": self.var_read_ms2, "var_star_ms2": self.var_star_ms2,
-               "worst": self.worst, "metadata": self.metadata}
+               "vmag": self.vmag, "sky_sb": self.sky_sb, "dv_kms": self.dv_kms}
+        out.update({name: getattr(self, name) for name in ARRAY_FIELDS})
+        out.update({"random_ms": self.random_ms, "worst": self.worst,
+                    "metadata": self.metadata})
         if self.bias_se_ms is not None:
             out["bias_se_ms"] = self.bias_se_ms
             out["sigma_se_ms"] = self.sigma_se_ms
+            out["correction_noise_se_ms"] = self.correction_noise_se_ms
         return out
 
 
@@ -188,7 +228,8 @@ def _metadata(setup: Setup, method, engine, exptime_s, realizations, seed):
                 "zero_point_kms": setup.rv0},
         "sign": "bias > 0: RV pulled toward +dv (dv = v_contaminant - v_star)",
         "variance_scaling": ("sigma(t)^2 = (var_sky_photon*(1+r_nonsolar) + var_star)*t_sim/t "
-                             "+ var_read*(t_sim/t)^2"),
+                             "+ var_read*(t_sim/t)^2; correction_noise(t)^2 = "
+                             "var_correction_star*t_sim/t + var_correction_read*(t_sim/t)^2"),
         "package_version": __version__,
     })
     return meta
@@ -224,9 +265,11 @@ def simulate_grid(instrument="neid-hr", method="none", vmag=10.0, sky_sb=20.0, d
 
     Returns
     -------
-    SimulationGrid with arrays (n_vmag, n_sky, n_dv): bias_ms (signed), sigma_ms, floor_ms,
-    full_ms, var_sky_photon_ms2 + var_read_ms2 + var_star_ms2 = sigma_ms**2 (scalings in the
-    module docstring), bias_se_ms / sigma_se_ms (Monte Carlo), metadata.
+    SimulationGrid with arrays (n_vmag, n_sky, n_dv): bias_ms (signed), sigma_ms,
+    correction_noise_ms, floor_ms, full_ms, var_sky_photon_ms2 + var_read_ms2 +
+    var_star_ms2 = sigma_ms**2, var_correction_read_ms2 + var_correction_star_ms2 =
+    correction_noise_ms**2 (scalings in the module docstring), bias_se_ms / sigma_se_ms /
+    correction_noise_se_ms (Monte Carlo), metadata.
     """
     if engine not in ENGINES:
         raise InputError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}",
@@ -261,10 +304,9 @@ def simulate_grid(instrument="neid-hr", method="none", vmag=10.0, sky_sb=20.0, d
     s = np.asarray(setup.fm.star_scale(vmag), float) * tf
     meta["floor_photon_fraction"] = (ph / s) / (ph / s + rd / s ** 2)  # per vmag
     inst_id = getattr(getattr(setup.fm, "instrument", None), "id", str(instrument))
-    return SimulationGrid(inst_id, method, engine, vmag, sky_sb, dv, stats.bias_ms,
-                          stats.sigma_ms, stats.floor_ms, stats.full_ms,
-                          stats.var_sky_photon_ms2, stats.var_read_ms2, stats.var_star_ms2,
-                          meta, stats.bias_se_ms, stats.sigma_se_ms)
+    return SimulationGrid(inst_id, method, engine, vmag, sky_sb, dv,
+                          *(getattr(stats, name) for name in ARRAY_FIELDS), meta,
+                          stats.bias_se_ms, stats.sigma_se_ms, stats.correction_noise_se_ms)
 
 
 def simulate(instrument="neid-hr", vmag=10.0, sky_sb=20.0, dv_kms=0.0, method="none",
@@ -278,7 +320,6 @@ def simulate(instrument="neid-hr", vmag=10.0, sky_sb=20.0, dv_kms=0.0, method="n
     meta["floor_photon_fraction"] = float(np.ravel(meta["floor_photon_fraction"])[0])
     pick = (lambda a: None if a is None else a[0, 0])
     return SimulationResult(g.instrument, method, engine, float(vmag), float(sky_sb),
-                            g.dv_kms, *(pick(getattr(g, n)) for n in (
-                                "bias_ms", "sigma_ms", "floor_ms", "full_ms",
-                                "var_sky_photon_ms2", "var_read_ms2", "var_star_ms2")),
-                            meta, pick(g.bias_se_ms), pick(g.sigma_se_ms))
+                            g.dv_kms, *(pick(getattr(g, n)) for n in ARRAY_FIELDS),
+                            meta, pick(g.bias_se_ms), pick(g.sigma_se_ms),
+                            pick(g.correction_noise_se_ms))

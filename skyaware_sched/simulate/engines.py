@@ -23,8 +23,8 @@ linearised (gradient g of the fitted centre w.r.t. the CCF, :func:`~.ccf.fit_gra
 
 * bias = F(mean corrected CCF) - F(star CCF)                           (paired star noise)
 * sigma^2 = (g - g0)^T (A/s + R/s^2) (g - g0) + rho g^T B g / s       (science fibre)
-            + u^T (rho Bf + L) u / s + u^T R u / s^2                    (sky fibre)
-            + w^2 (rho c_b / s + r_b / s^2)                            (bundle)
+            + rho u^T Bf u / s + w^2 rho c_b / s                       (sky fibre, bundle)
+* correction_noise^2 = u^T (L/s + R/s^2) u + w^2 r_b / s^2           (sky fibre, bundle)
 * floor^2 = g0^T (A/s + R/s^2) g0
 
 with A, B, Bf, L, R the CCF covariances of the unit star, sky (science fibre), sky (sky
@@ -33,6 +33,16 @@ both fibres), g0 the gradient at the star CCF, (u, w) the sky-fibre and bundle w
 the correction (:meth:`~.corrections.Correction.fibre_weights`), c_b, r_b the bundle
 electrons per unit sky and its read-noise variance. All gradients here are per unit s
 (the CCF of the mean spectrum divided by s).
+
+The split follows what drives each term (DESIGN.md, "Words used everywhere"): *sigma* is
+what the solar-type sky itself adds, its photons in the science fibre and in the
+sky-fibre / bundle signal a correction subtracts, and the paired change of the star's own
+noise (photons, science-fibre read noise) seen through the changed fit, g - g0; every term
+vanishes with the sky (rho -> 0: g -> g0). The *correction noise* is what a correction
+adds whatever the sky: the sky fibre's read noise and the leaked star photons (through u;
+for ``model_subtraction`` the noise of its continuum estimate), the bundle's read noise
+(through w). It does not vanish with the sky, goes with the floor in quadrature and
+averages down with exposures like it.
 """
 from __future__ import annotations
 
@@ -83,7 +93,7 @@ def covariance_operator(op: CCFOperator) -> sp.csc_matrix:
     return sp.csc_matrix((data, indices, indptr), shape=(n_v * n_v, n_pix))
 
 
-def _unflatten_cov(flat, n_v):
+def unflatten_covariance(flat, n_v):
     """(n_v*n_v, n) upper-triangle columns -> (n, n_v, n_v) symmetric matrices."""
     c = np.asarray(flat).T.reshape(-1, n_v, n_v)
     return c + np.triu(c, 1).transpose(0, 2, 1)
@@ -147,7 +157,7 @@ class Setup:
         self.read_var = np.broadcast_to(np.asarray(fm.read_noise_var, dtype=float),
                                         self.star_t.shape)
         self.a = self.op(self.star_t)
-        cov = _unflatten_cov(self.kmat @ np.stack([self.star_t.ravel(),
+        cov = unflatten_covariance(self.kmat @ np.stack([self.star_t.ravel(),
                                                    self.read_var.ravel()], axis=1), self.n_v)
         self.cov_a, self.cov_r = cov[0], cov[1]
         fit0 = fit_gaussian(self.v, self.a, center_kms=self.op.center_kms)
@@ -163,7 +173,7 @@ class Setup:
                 if hasattr(fm, "sky_fibre_star_template") else np.zeros_like(self.star_t))
         self.leak_t = leak
         self.leak_a = self.op(leak)
-        self.cov_leak = _unflatten_cov(self.kmat @ leak.ravel()[:, None], self.n_v)[0]
+        self.cov_leak = unflatten_covariance(self.kmat @ leak.ravel()[:, None], self.n_v)[0]
         self.bundle_unit, self.bundle_read_var = _bundle(fm)
         self.bundle_unit_model = (_bundle(_solar_twin(fm))[0]
                                   if np.isfinite(self.bundle_unit) else np.nan)
@@ -204,7 +214,7 @@ class Setup:
             flat_sky = sky.reshape(n, -1)
             b_true = self.op.matrix @ flat_sky.T                     # (n_v, n)
             b_model = b_true if self.solar_sky else self.op.matrix @ model.reshape(n, -1).T
-            cov_b = _unflatten_cov(self.kmat @ flat_sky.T, self.n_v)
+            cov_b = unflatten_covariance(self.kmat @ flat_sky.T, self.n_v)
             # the sky-fibre spectrum is usually the science one times a throughput ratio
             # (verified in templates()); otherwise its covariance is propagated exactly
             ratio = self.ratio_true
@@ -213,7 +223,7 @@ class Setup:
             else:
                 flat_fib = fib.reshape(n, -1)
                 bf_true = self.op.matrix @ flat_fib.T
-                cov_bf = _unflatten_cov(self.kmat @ flat_fib.T, self.n_v)
+                cov_bf = unflatten_covariance(self.kmat @ flat_fib.T, self.n_v)
             bf_model = self.ratio_calibrated * b_model
             for j, d in enumerate(part):
                 self._dv_cache[float(d)] = (b_true[:, j], bf_true[:, j], b_model[:, j],
@@ -248,18 +258,31 @@ class Setup:
 
 @dataclass
 class CellStats:
-    """Per-cell results (m/s, (m/s)^2), arrays shaped like the requested cells."""
+    """Per-cell results (m/s, (m/s)^2), arrays shaped like the requested cells.
+
+    sigma_ms^2 = var_sky_photon_ms2 + var_read_ms2 + var_star_ms2 (what the sky adds);
+    correction_noise_ms^2 = var_correction_read_ms2 + var_correction_star_ms2 (what a
+    correction adds whatever the sky); see the module docstring."""
 
     bias_ms: np.ndarray
     sigma_ms: np.ndarray
+    correction_noise_ms: np.ndarray
     floor_ms: np.ndarray
     full_ms: np.ndarray
     var_sky_photon_ms2: np.ndarray
     var_read_ms2: np.ndarray
     var_star_ms2: np.ndarray
+    var_correction_read_ms2: np.ndarray
+    var_correction_star_ms2: np.ndarray
     bias_se_ms: np.ndarray | None = None
     sigma_se_ms: np.ndarray | None = None
+    correction_noise_se_ms: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+
+
+#: variance components of sigma^2 and of correction_noise^2 (CellStats attributes)
+SIGMA_COMPONENTS = ("var_sky_photon_ms2", "var_read_ms2", "var_star_ms2")
+CORRECTION_COMPONENTS = ("var_correction_read_ms2", "var_correction_star_ms2")
 
 
 def _exposure_factor(setup: Setup, exptime_s):
@@ -270,7 +293,7 @@ def _exposure_factor(setup: Setup, exptime_s):
     return float(exptime_s) / setup.exptime_std
 
 
-def _quad(g, cov, h=None):
+def quad_form(g, cov, h=None):
     """g^T C h batched: g (..., n), cov (..., n, n)."""
     h = g if h is None else h
     return np.einsum("...i,...ij,...j->...", g, cov, h)
@@ -312,15 +335,15 @@ def fast_grid(setup: Setup, method: str, vmag, sky_sb, dv_kms, *, exptime_s=None
         g = grad[i]
         dg = g - setup.g0[None]
         u, w = corr.fibre_weights(g)
-        q["star_pair"][:, i] = _quad(dg, setup.cov_a)
-        q["read_pair"][:, i] = _quad(dg, setup.cov_r)
-        q["sky_sci"][:, i] = rho * _quad(g, terms.cov_b[i])
-        q["tot_star"][:, i] = _quad(g, setup.cov_a)
-        q["tot_read"][:, i] = _quad(g, setup.cov_r)
+        q["star_pair"][:, i] = quad_form(dg, setup.cov_a)
+        q["read_pair"][:, i] = quad_form(dg, setup.cov_r)
+        q["sky_sci"][:, i] = rho * quad_form(g, terms.cov_b[i])
+        q["tot_star"][:, i] = quad_form(g, setup.cov_a)
+        q["tot_read"][:, i] = quad_form(g, setup.cov_r)
         if method in ("ccf_subtraction", "model_subtraction"):
-            q["sky_fib"][:, i] = rho * _quad(u, terms.cov_bf[i])
-            q["leak"][:, i] = _quad(u, setup.cov_leak)
-            q["read_fib"][:, i] = _quad(u, setup.cov_r)
+            q["sky_fib"][:, i] = rho * quad_form(u, terms.cov_bf[i])
+            q["leak"][:, i] = quad_form(u, setup.cov_leak)
+            q["read_fib"][:, i] = quad_form(u, setup.cov_r)
         if method == "broadband":
             q["bundle_sky"][:, i] = w ** 2 * rho * setup.bundle_unit
             q["bundle_read"][:, i] = w ** 2 * setup.bundle_read_var
@@ -331,19 +354,27 @@ def fast_grid(setup: Setup, method: str, vmag, sky_sb, dv_kms, *, exptime_s=None
     inv_s2 = inv_s ** 2
     c = KMS_TO_MS ** 2
     pick = {name: arr[idx] for name, arr in q.items()}
-    var_sky = c * (pick["sky_sci"] + pick["sky_fib"] + pick["bundle_sky"]) * inv_s
-    var_read = c * (pick["read_pair"] * inv_s2 + pick["read_fib"] * inv_s2
-                    + pick["bundle_read"] * inv_s2)
-    var_star = c * (pick["star_pair"] + pick["leak"]) * inv_s
-    sigma = np.sqrt(var_sky + var_read + var_star)
+    var = {
+        # sigma: the sky's photons (science fibre, sky fibre, bundle) and the paired change
+        # of the star's own photon and read noise through the changed fit (g - g0)
+        "var_sky_photon_ms2": c * (pick["sky_sci"] + pick["sky_fib"] + pick["bundle_sky"]) * inv_s,
+        "var_read_ms2": c * pick["read_pair"] * inv_s2,
+        "var_star_ms2": c * pick["star_pair"] * inv_s,
+        # correction noise: the sky fibre's and bundle's read noise, the leaked star photons
+        "var_correction_read_ms2": c * (pick["read_fib"] + pick["bundle_read"]) * inv_s2,
+        "var_correction_star_ms2": c * pick["leak"] * inv_s,
+    }
+    sigma = np.sqrt(sum(var[k] for k in SIGMA_COMPONENTS))
+    corr_noise = np.sqrt(sum(var[k] for k in CORRECTION_COMPONENTS))
     bias = KMS_TO_MS * (rv[idx] - setup.rv0)
-    floor = KMS_TO_MS * np.sqrt(_quad(setup.g0, setup.cov_a) * inv_s
-                                + _quad(setup.g0, setup.cov_r) * inv_s2)
+    floor = KMS_TO_MS * np.sqrt(quad_form(setup.g0, setup.cov_a) * inv_s
+                                + quad_form(setup.g0, setup.cov_r) * inv_s2)
     total_with = c * ((pick["tot_star"] + pick["sky_sci"] + pick["sky_fib"] + pick["leak"]
                        + pick["bundle_sky"]) * inv_s
                       + (pick["tot_read"] + pick["read_fib"] + pick["bundle_read"]) * inv_s2)
     full = np.abs(bias) + np.sqrt(total_with)
-    return CellStats(bias, sigma, floor, full, var_sky, var_read, var_star)
+    return CellStats(bias_ms=bias, sigma_ms=sigma, correction_noise_ms=corr_noise,
+                     floor_ms=floor, full_ms=full, **var)
 
 
 # ------------------------------------------------------------------- Monte-Carlo engine
@@ -353,8 +384,14 @@ def montecarlo_cell(setup: Setup, methods, vmag: float, sky_sb: float, dv_kms: f
                     chunk_size: int = 25, workers: int | None = None):
     """Brute-force realisations of full spectra for one (V, sky, dv) cell.
 
-    Returns {method: dict(rv_with, rv_without)} in km/s (arrays of ``realizations``) and the
-    noiseless zero point ``rv0``."""
+    Returns {method: dict(rv_with, rv_sky_only, rv_without)} in km/s (arrays of
+    ``realizations``) and the noiseless zero point ``rv0``. ``rv_with`` is the corrected RV
+    with every noise source; ``rv_sky_only`` the same realisation with the correction's own
+    noise taken out (the sky fibre's read noise and leaked star photons at their means, the
+    bundle without read noise), so that std(rv_sky_only - rv_without) measures sigma and
+    std(rv_with - rv_sky_only) the correction noise (DESIGN.md), independently of the fast
+    engine's linearisation. (Poisson(sky) + Poisson(leak) is Poisson(sky + leak): drawing
+    them apart changes nothing in ``rv_with``.)"""
     methods = [check_method(m) for m in methods]
     if realizations < 2:
         raise InputError("need at least 2 realisations", field="realizations")
@@ -370,13 +407,16 @@ def montecarlo_cell(setup: Setup, methods, vmag: float, sky_sb: float, dv_kms: f
     m_used = setup.matrix_used
     star_e = (s * setup.star_t).ravel()[used]
     sky_e = (k * sky_t).ravel()[used]
-    fib_e = (k * fib_t + s * setup.leak_t).ravel()[used]
+    fib_sky_e = (k * fib_t).ravel()[used]
+    leak_e = (s * setup.leak_t).ravel()[used]
+    has_leak = bool(np.any(leak_e > 0))
     read_var = setup.read_var.ravel()[used]
     counts_e = k * setup.bundle_unit if np.isfinite(setup.bundle_unit) else 0.0
     n_chunks = int(np.ceil(realizations / chunk_size))
     seeds = chunk_seeds(seed, cell_key, n_chunks)
     sizes = [min(chunk_size, realizations - i * chunk_size) for i in range(n_chunks)]
     v = setup.v
+    c_leak_mean = m_used @ leak_e
 
     def ccf(x):
         return (m_used @ x.T).T
@@ -387,13 +427,20 @@ def montecarlo_cell(setup: Setup, methods, vmag: float, sky_sb: float, dv_kms: f
         star = draw_photons(rng, star_e, n) + draw_read_noise(rng, read_var, used.shape, n)
         c_without = ccf(star)
         c_with = c_without + ccf(draw_photons(rng, sky_e, n))
-        c_fib = ccf(draw_photons(rng, fib_e, n)
-                    + draw_read_noise(rng, read_var, used.shape, n))
-        counts = (rng.poisson(counts_e, size=n)
-                  + rng.standard_normal(n) * np.sqrt(setup.bundle_read_var))
+        # sky fibre: its sky photons (sigma) + the leak at its mean; then the correction's
+        # own noise: the leak's photon fluctuation and the read noise
+        c_fib_sky = ccf(draw_photons(rng, fib_sky_e, n)) + c_leak_mean
+        own = draw_read_noise(rng, read_var, used.shape, n)
+        if has_leak:
+            own += draw_photons(rng, leak_e, n) - leak_e
+        c_fib = c_fib_sky + ccf(own)
+        counts_sky = rng.poisson(counts_e, size=n).astype(float)
+        counts = counts_sky + rng.standard_normal(n) * np.sqrt(setup.bundle_read_var)
         out = {"without": fit_gaussian_batch(v, c_without, setup.p0)[:, 2]}
         for m, corr in corrs.items():
             out[m] = fit_gaussian_batch(v, corr.apply(c_with, c_fib, counts), setup.p0)[:, 2]
+            out[m, "sky"] = (out[m] if m == "none" else fit_gaussian_batch(
+                v, corr.apply(c_with, c_fib_sky, counts_sky), setup.p0)[:, 2])
         return out
 
     workers = workers or min(os.cpu_count() or 1, 2)
@@ -403,35 +450,53 @@ def montecarlo_cell(setup: Setup, methods, vmag: float, sky_sb: float, dv_kms: f
     else:
         parts = [run(j) for j in range(n_chunks)]
     without = np.concatenate([p["without"] for p in parts])
-    return {m: {"rv_with": np.concatenate([p[m] for p in parts]), "rv_without": without}
+    return {m: {"rv_with": np.concatenate([p[m] for p in parts]),
+                "rv_sky_only": np.concatenate([p[m, "sky"] for p in parts]),
+                "rv_without": without}
             for m in methods}, setup.rv0
 
 
 def montecarlo_stats(samples: dict, rv0: float) -> dict:
-    """bias, sigma, floor, full (m/s) and standard errors from paired realisations."""
+    """bias, sigma, correction noise, floor, full (m/s) and standard errors from paired
+    realisations (:func:`montecarlo_cell`)."""
     w, wo = samples["rv_with"], samples["rv_without"]
+    sky = samples.get("rv_sky_only", w)
     n = w.size
-    diff = (w - wo) * KMS_TO_MS
-    bias, sigma = float(np.mean(diff)), float(np.std(diff, ddof=1))
+    diff = (sky - wo) * KMS_TO_MS
+    bias = float(np.mean((w - wo) * KMS_TO_MS))
+    sigma = float(np.std(diff, ddof=1))
+    corr = float(np.std((w - sky) * KMS_TO_MS, ddof=1))
+    scatter = float(np.std((w - wo) * KMS_TO_MS, ddof=1))
     floor = float(np.std(wo, ddof=1) * KMS_TO_MS)
     full = abs(float(np.mean(w) - rv0) * KMS_TO_MS) + float(np.std(w, ddof=1) * KMS_TO_MS)
-    return {"bias_ms": bias, "sigma_ms": sigma, "floor_ms": floor, "full_ms": full,
-            "bias_se_ms": sigma / np.sqrt(n), "sigma_se_ms": sigma / np.sqrt(2 * (n - 1)),
-            "floor_se_ms": floor / np.sqrt(2 * (n - 1)), "n": n}
+    se = 1.0 / np.sqrt(2 * (n - 1))   # relative standard error of a standard deviation
+    return {"bias_ms": bias, "sigma_ms": sigma, "correction_noise_ms": corr,
+            "floor_ms": floor, "full_ms": full, "scatter_ms": scatter,
+            "bias_se_ms": scatter / np.sqrt(n), "sigma_se_ms": sigma * se,
+            "correction_noise_se_ms": corr * se, "floor_se_ms": floor * se, "n": n}
+
+
+def _split_like(total, linear: CellStats, names):
+    """Monte-Carlo variance ``total`` split among ``names`` in the linearised proportions."""
+    lin = sum(getattr(linear, k) for k in names)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(lin > 0, total / lin, 0.0)
+    return {k: getattr(linear, k) * scale for k in names}
 
 
 def montecarlo_grid(setup: Setup, method: str, vmag, sky_sb, dv_kms, *, exptime_s=None,
                     realizations: int = 1000, seed: int = 0, progress=None,
                     linear_split: CellStats | None = None) -> CellStats:
     """Monte-Carlo engine over a (n_vmag, n_sky, n_dv) grid. Variance components are the
-    Monte-Carlo sigma^2 split in the proportions of the linearised components
-    (``linear_split``, from the fast engine), as sampling cannot separate them."""
+    Monte-Carlo sigma^2 (and correction noise^2) split in the proportions of the linearised
+    components (``linear_split``, from the fast engine), as sampling cannot separate them."""
     vmag = np.atleast_1d(np.asarray(vmag, dtype=float))
     sky_sb = np.atleast_1d(np.asarray(sky_sb, dtype=float))
     dv = np.atleast_1d(np.asarray(dv_kms, dtype=float))
     shape = (vmag.size, sky_sb.size, dv.size)
     out = {name: np.empty(shape) for name in
-           ("bias_ms", "sigma_ms", "floor_ms", "full_ms", "bias_se_ms", "sigma_se_ms")}
+           ("bias_ms", "sigma_ms", "correction_noise_ms", "floor_ms", "full_ms",
+            "bias_se_ms", "sigma_se_ms", "correction_noise_se_ms")}
     for i, vm in enumerate(vmag):
         for j, sb in enumerate(sky_sb):
             for d, dvk in enumerate(dv):
@@ -445,13 +510,10 @@ def montecarlo_grid(setup: Setup, method: str, vmag, sky_sb, dv_kms, *, exptime_
                     progress(1)
     if linear_split is None:
         linear_split = fast_grid(setup, method, vmag, sky_sb, dv, exptime_s=exptime_s)
-    lin_total = (linear_split.var_sky_photon_ms2 + linear_split.var_read_ms2
-                 + linear_split.var_star_ms2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        scale = np.where(lin_total > 0, out["sigma_ms"] ** 2 / lin_total, 0.0)
-    return CellStats(out["bias_ms"], out["sigma_ms"], out["floor_ms"], out["full_ms"],
-                     linear_split.var_sky_photon_ms2 * scale, linear_split.var_read_ms2 * scale,
-                     linear_split.var_star_ms2 * scale, out["bias_se_ms"], out["sigma_se_ms"])
+    var = _split_like(out["sigma_ms"] ** 2, linear_split, SIGMA_COMPONENTS)
+    var.update(_split_like(out["correction_noise_ms"] ** 2, linear_split,
+                           CORRECTION_COMPONENTS))
+    return CellStats(**out, **var)
 
 
 def timer():

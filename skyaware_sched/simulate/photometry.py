@@ -403,11 +403,17 @@ class FibreShape:
         integral of the encircled energy; Gauss-Legendre over each polygon sector)."""
         if self.n_sides == 0:
             return float(psf.encircled_energy(self.apothem_arcsec))
-        x, w = np.polynomial.legendre.leggauss(n_theta)
+        x, w = _gauss_legendre(n_theta)
         sector = 2.0 * np.pi / self.n_sides
         theta = 0.5 * sector * (x + 1.0)
         ee = psf.encircled_energy(self.boundary_radius(theta))
         return float(0.5 * np.sum(w * ee))  # mean over one sector = mean over the polygon
+
+
+@lru_cache(maxsize=8)
+def _gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights (cached: numpy solves an eigenproblem, ~10 ms)."""
+    return np.polynomial.legendre.leggauss(n)
 
 
 def psf_leak_fraction(psf: MoffatPSF, fibre: FibreShape, separation_arcsec: float,
@@ -416,7 +422,7 @@ def psf_leak_fraction(psf: MoffatPSF, fibre: FibreShape, separation_arcsec: floa
     from the star (e.g. the sky fibre 22" away): the PSF averaged over the fibre face
     (Gauss-Legendre over its bounding square, points outside the polygon dropped) times
     the face's area."""
-    x, w = np.polynomial.legendre.leggauss(n)
+    x, w = _gauss_legendre(n)
     half = fibre.apothem_arcsec / (np.cos(np.pi / fibre.n_sides) if fibre.n_sides else 1.0)
     xx, yy = np.meshgrid(half * x, half * x)
     ww = np.outer(w, w) * half * half

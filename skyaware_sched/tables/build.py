@@ -22,6 +22,8 @@ from ..errors import InputError
 from ..instruments import instrument_ids, load_instrument
 from ..outputs import jsonable
 from ..parallel import run_tasks
+from ..simulate.api import get_setup
+from ..simulate.conditions import condition_offsets
 from .format import FLOOR_ARRAY, KIND, SCHEMA_VERSION, canonical_json, read_table_file, \
     write_table_file
 from .lookup import table_filename
@@ -32,22 +34,40 @@ from .lookup import table_filename
 #: small-rho edge (default below if it cannot be). In the file the law is written as
 #: star_flux_power = star_power - p, sky_flux_power = p.
 FIELD_LAWS = {
-    "bias_ms": dict(name="bias_norm", unit="m/s", star_power=0.0, rho_power=1.0,
+    "bias_ms": dict(name="bias_norm", unit="m/s", part="bias", star_power=0.0, rho_power=1.0,
                     exptime_power=0.0, interpolation="linear",
                     doc="signed bias / rho**p: linear in the flux ratio rho uncorrected "
                         "(FACTS 2)"),
-    "var_sky_photon_ms2": dict(name="var_sky_photon_norm", unit="(m/s)^2", star_power=-1.0,
-                               rho_power=1.0, exptime_power=-1.0, interpolation="sqrt_dv_log_vmag_sky",
-                               doc="sqrt(sky photon variance (science + sky fibre, bundle) "
-                                   "/ (rho**p / F_star))"),
-    "var_read_ms2": dict(name="var_read_norm", unit="(m/s)^2", star_power=-2.0, rho_power=0.0,
-                         exptime_power=-2.0, interpolation="sqrt_dv_log_vmag_sky",
-                         doc="sqrt(read-noise variance / (rho**p / F_star^2))"),
-    "var_star_ms2": dict(name="var_star_norm", unit="(m/s)^2", star_power=-1.0, rho_power=0.0,
-                         exptime_power=-1.0, interpolation="sqrt_dv_log_vmag_sky",
-                         doc="sqrt(star-photon variance a correction mixes in / "
-                             "(rho**p / F_star))"),
+    "var_sky_photon_ms2": dict(name="var_sky_photon_norm", unit="(m/s)^2", part="sigma",
+                               star_power=-1.0, rho_power=1.0, exptime_power=-1.0,
+                               interpolation="sqrt_dv_log_vmag_sky",
+                               doc="sqrt(solar-sky photon variance (science fibre, sky fibre, "
+                                   "bundle) / (rho**p / F_star))"),
+    "var_read_ms2": dict(name="var_read_norm", unit="(m/s)^2", part="sigma", star_power=-2.0,
+                         rho_power=2.0, exptime_power=-2.0,
+                         interpolation="sqrt_dv_log_vmag_sky",
+                         doc="sqrt(science-fibre read-noise variance seen through the changed "
+                             "fit (paired) / (rho**p / F_star^2))"),
+    "var_star_ms2": dict(name="var_star_norm", unit="(m/s)^2", part="sigma", star_power=-1.0,
+                         rho_power=2.0, exptime_power=-1.0,
+                         interpolation="sqrt_dv_log_vmag_sky",
+                         doc="sqrt(star-photon variance seen through the changed fit (paired) "
+                             "/ (rho**p / F_star))"),
+    "var_correction_read_ms2": dict(
+        name="var_correction_read_norm", unit="(m/s)^2", part="correction_noise",
+        star_power=-2.0, rho_power=0.0, exptime_power=-2.0,
+        interpolation="sqrt_dv_log_vmag_sky",
+        doc="sqrt(sky-fibre / bundle read-noise variance the correction adds / "
+            "(rho**p / F_star^2))"),
+    "var_correction_star_ms2": dict(
+        name="var_correction_star_norm", unit="(m/s)^2", part="correction_noise",
+        star_power=-1.0, rho_power=0.0, exptime_power=-1.0,
+        interpolation="sqrt_dv_log_vmag_sky",
+        doc="sqrt(variance of the star photons leaked into the sky fibre / (rho**p / F_star))"),
 }
+#: which stored quantities make sigma and which the correction noise (DESIGN.md)
+SIGMA_KEYS = ("var_sky_photon_ms2", "var_read_ms2", "var_star_ms2")
+CORRECTION_KEYS = ("var_correction_read_ms2", "var_correction_star_ms2")
 
 
 def _flux(mag):
@@ -111,15 +131,23 @@ def fit_floor_model(vmag: np.ndarray, floor_ms: np.ndarray) -> dict:
 def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_ms,
                    variances_ms2: dict, floor_ms, exptime_s: float, simulator: dict,
                    engine: str, seed: int, realizations: int, source: str,
-                   sigma_ms=None, extra_metadata: dict | None = None):
+                   sigma_ms=None, correction_noise_ms=None,
+                   extra_metadata: dict | None = None):
     """Stored arrays and metadata from physical arrays shaped (n_vmag, n_sky, n_dv).
 
-    ``variances_ms2`` maps ``var_sky_photon_ms2`` / ``var_read_ms2`` / ``var_star_ms2`` to
-    arrays (components that are zero everywhere are dropped). ``floor_ms`` is (n_vmag,) or
-    the full grid (then it must not depend on sky or dv). ``sigma_ms``, when given, is checked
-    against the quadrature sum of the components. ``source`` says where the numbers come
-    from (``simulate_grid`` for shipped tables; anything else is test data).
+    ``variances_ms2`` maps the variance components (:data:`FIELD_LAWS`: those of sigma,
+    ``var_sky_photon_ms2`` / ``var_read_ms2`` / ``var_star_ms2``, and those of the
+    correction noise, ``var_correction_read_ms2`` / ``var_correction_star_ms2``) to arrays
+    (components that are zero everywhere are dropped). ``floor_ms`` is (n_vmag,) or the full
+    grid (then it must not depend on sky or dv). ``sigma_ms`` and ``correction_noise_ms``,
+    when given, are checked against the quadrature sums of their components. ``source``
+    says where the numbers come from (``simulate_grid`` for shipped tables; anything else
+    is test data).
     """
+    unknown = set(variances_ms2) - set(FIELD_LAWS)
+    if unknown:
+        raise InputError(f"unknown variance components {sorted(unknown)}",
+                         field="variances_ms2")
     vmag = np.asarray(vmag, dtype=np.float64)
     sky_sb = np.asarray(sky_sb, dtype=np.float64)
     dv_kms = np.asarray(dv_kms, dtype=np.float64)
@@ -140,26 +168,27 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
     for v in variances_ms2.values():
         if v is not None:
             bad |= ~np.isfinite(v) | (v > 1e10) | (v < 0)
-    if sigma_ms is not None:
-        bad |= ~np.isfinite(np.asarray(sigma_ms, dtype=np.float64))
+    for given in (sigma_ms, correction_noise_ms):
+        if given is not None:
+            bad |= ~np.isfinite(np.asarray(given, dtype=np.float64))
     invalid = np.argwhere(bad)
     if bad.any():
         bias = np.where(bad, np.nan, bias)
         variances_ms2 = {k: (None if v is None else np.where(bad, np.nan, v))
                          for k, v in variances_ms2.items()}
     fields = []
-    total_var = np.zeros(shape)
+    part_var = {"sigma": np.zeros(shape), "correction_noise": np.zeros(shape)}
     rho = _flux(S) / _flux(V)
     all_var = sum(np.asarray(v, dtype=np.float64) for v in variances_ms2.values()
                   if v is not None)
     negligible = 1e-12 * float(np.nanmax(all_var)) if np.ndim(all_var) else 0.0
-    for key in ("bias_ms", "var_sky_photon_ms2", "var_read_ms2", "var_star_ms2"):
+    for key in FIELD_LAWS:
         value = bias if key == "bias_ms" else variances_ms2.get(key)
         if value is None:
             continue
         value = np.broadcast_to(np.asarray(value, dtype=np.float64), shape)
         if key != "bias_ms":
-            total_var = total_var + value
+            part_var[FIELD_LAWS[key]["part"]] = part_var[FIELD_LAWS[key]["part"]] + value
             # a component negligible everywhere (< 1e-12 of the total) is not stored
             if not np.nanmax(value) > negligible:
                 continue
@@ -178,11 +207,14 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
         star_power = law.pop("star_power")
         fields.append({"quantity": key, "star_flux_power": star_power - p,
                        "sky_flux_power": p, **law})
-    if sigma_ms is not None:
-        sig = np.where(bad, np.nan, np.asarray(sigma_ms, dtype=np.float64))
-        dev = np.nan_to_num(np.abs(np.sqrt(total_var) - sig))
+    for name, given, part in (("sigma_ms", sigma_ms, "sigma"),
+                              ("correction_noise_ms", correction_noise_ms, "correction_noise")):
+        if given is None:
+            continue
+        sig = np.where(bad, np.nan, np.asarray(given, dtype=np.float64))
+        dev = np.nan_to_num(np.abs(np.sqrt(part_var[part]) - sig))
         if np.any(dev > 1e-3 * np.maximum(sig, 1e-12) + 1e-9):
-            raise InputError("variance components do not add up to sigma_ms^2", field="sigma_ms")
+            raise InputError(f"variance components do not add up to {name}^2", field=name)
     floor = np.asarray(floor_ms, dtype=np.float64)
     if floor.ndim == 3:
         spread = np.nanmax(floor, axis=(1, 2)) - np.nanmin(floor, axis=(1, 2))
@@ -210,6 +242,34 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
     if extra_metadata:
         metadata.update(extra_metadata)
     return arrays, metadata
+
+
+#: what the stored parts mean (DESIGN.md, "Words used everywhere"), written into every table
+DEFINITIONS = {
+    "bias": "mean of (RV with contamination and correction - RV without), the star's own "
+            "noise paired; signed, > 0 toward +dv",
+    "sigma": "scatter the solar-type sky adds: its photons in the science fibre and in the "
+             "sky-fibre or bundle signal a correction subtracts, and the paired change of the "
+             "star's noise through the changed fit; vanishes with the sky",
+    "correction_noise": "what the correction adds whatever the sky: sky-fibre or bundle read "
+                        "noise, leaked star photons (model_subtraction: through its continuum "
+                        "estimate); goes with the floor in quadrature",
+    "floor": "the star's own photon and read-noise RV uncertainty",
+    "contamination_error": "|bias| + sigma (the budget's number)",
+    "random_error": "sqrt(floor^2 + correction_noise^2 + sigma^2); the systematic one is |bias|",
+}
+#: the star the shipped tables are computed for: the simulator's solar-type spectrum (star
+#: and sky share it, Roy et al. 2020 sect. 2.1); a spectral-type axis would change this block
+DEFAULT_SPECTRAL_TYPE = "G2V"
+
+
+def star_block(simulator_metadata: dict, spectral_type: str = DEFAULT_SPECTRAL_TYPE) -> dict:
+    """The table's star: spectral type, spectrum and CCF mask (from the simulator's metadata)."""
+    ccf = simulator_metadata.get("ccf", {})
+    return {"spectral_type": spectral_type,
+            "spectrum": simulator_metadata.get("spectrum"),
+            "ccf_mask": ccf.get("mask"), "ccf_weight": ccf.get("weight"),
+            "ccf_fwhm_kms": ccf.get("fwhm_kms")}
 
 
 # -- generation from the simulator -----------------------------------------------------------
@@ -293,8 +353,8 @@ def chunk_seed(seed: int, i_chunk: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint64)[0])
 
 
-_GRID_KEYS = ("bias_ms", "sigma_ms", "floor_ms", "var_sky_photon_ms2", "var_read_ms2",
-              "var_star_ms2")
+_GRID_KEYS = ("bias_ms", "sigma_ms", "correction_noise_ms", "floor_ms", *SIGMA_KEYS,
+              *CORRECTION_KEYS)
 _CELL_METADATA = ("seed", "floor_photon_fraction")
 
 
@@ -305,6 +365,9 @@ def _simulate_chunk(task: dict) -> dict:
     so the methods of one chunk share them and no two chunks repeat them.
     """
     out = {"i_chunk": task["i_chunk"], "methods": {}}
+    if task["i_chunk"] == 0:
+        # once per instrument, on the worker's cached set-up (the same star and pipeline)
+        out["star_conditions"] = condition_offsets(get_setup(task["instrument"]))
     V, S, D = (np.asarray(task[k], dtype=np.float64) for k in ("vmag", "sky_sb", "dv_kms"))
     seed = chunk_seed(task["seed"], task["i_chunk"])
     for method in task["methods"]:
@@ -367,6 +430,7 @@ def build_instrument(instrument: str, config: BuildConfig, *, methods=None, sche
     chunks = run_tasks(_simulate_chunk, tasks, scheduler=scheduler,
                        workers=min(max_workers or os.cpu_count() or 1, len(tasks)))
     chunks.sort(key=lambda c: c["i_chunk"])
+    conditions = chunks[0]["star_conditions"]
     out = {}
     for method in methods:
         parts = [c["methods"][method] for c in chunks]
@@ -377,9 +441,9 @@ def build_instrument(instrument: str, config: BuildConfig, *, methods=None, sche
         out[method] = assemble_table(
             instrument=inst.id, method=method, vmag=config.vmag, sky_sb=config.sky_sb,
             dv_kms=dv, bias_ms=stack["bias_ms"],
-            variances_ms2={k: stack[k] for k in ("var_sky_photon_ms2", "var_read_ms2",
-                                                 "var_star_ms2")},
-            floor_ms=stack["floor_ms"], sigma_ms=stack["sigma_ms"], exptime_s=exptime,
+            variances_ms2={k: stack[k] for k in SIGMA_KEYS + CORRECTION_KEYS},
+            floor_ms=stack["floor_ms"], sigma_ms=stack["sigma_ms"],
+            correction_noise_ms=stack["correction_noise_ms"], exptime_s=exptime,
             simulator=sim_meta, engine=config.engine, seed=config.seed,
             realizations=config.realizations, source="simulate_grid",
             extra_metadata={"instrument_parameters": jsonable(inst.as_dict()),
@@ -387,7 +451,10 @@ def build_instrument(instrument: str, config: BuildConfig, *, methods=None, sche
                                          "SeedSequence(seed, spawn_key=(c,)); the simulator "
                                          "spawns (i_vmag, i_sky, i_dv_in_chunk) from it",
                             "build_config": config.as_dict(),
-                            "simulator_errors": len(failed)})
+                            "simulator_errors": len(failed),
+                            "star": star_block(sim_meta),
+                            "star_conditions": conditions,
+                            "definitions": DEFINITIONS})
     return out
 
 

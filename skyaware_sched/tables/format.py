@@ -6,8 +6,9 @@ loading it never runs code) holding
 - the grid axes ``vmag`` (V mag), ``sky_sb`` (solar-type sky, V mag/arcsec^2) and ``dv_kms``
   (contaminant minus star velocity, km/s), float64;
 - one float32 array shaped ``(n_vmag, n_sky, n_dv)`` per stored field (signed bias and the
-  variance components of sigma, each divided by its flux scaling law, see
-  :mod:`skyaware_sched.tables.lookup`), and ``floor_ms`` shaped ``(n_vmag,)``;
+  variance components of sigma and of the correction noise, each divided by its flux
+  scaling law and labelled with its ``part``, see :mod:`skyaware_sched.tables.lookup`),
+  and ``floor_ms`` shaped ``(n_vmag,)``;
 - ``metadata_json``: a uint8 array with the UTF-8 JSON metadata (schema version, instrument
   and simulator parameters, spectrum and mask sources, engine, seed, package version, grid,
   field definitions) and the ``checksum``.
@@ -40,7 +41,11 @@ import numpy as np
 
 from ..errors import InputError
 
-SCHEMA_VERSION = 1
+#: 2 (issue 13): sigma and the correction noise stored apart (each field says its ``part``),
+#: the star's condition offsets (``star_conditions``) and the star block; 1: one sigma
+SCHEMA_VERSION = 2
+#: the parts a stored field can belong to (DESIGN.md, "Words used everywhere")
+FIELD_PARTS = ("bias", "sigma", "correction_noise")
 KIND = "skyaware-sched error table"
 AXES = ("vmag", "sky_sb", "dv_kms")
 METADATA_ARRAY = "metadata_json"
@@ -84,8 +89,10 @@ def _check_structure(arrays: dict[str, np.ndarray], metadata: dict, file) -> Non
     if metadata["kind"] != KIND:
         raise TableError(f"not an error table (kind {metadata['kind']!r})", file=file)
     if metadata["schema_version"] != SCHEMA_VERSION:
+        old = ("; version 1 tables mix the correction noise into sigma"
+               if metadata["schema_version"] == 1 else "")
         raise TableError(f"schema version {metadata['schema_version']!r} does not match this "
-                         f"package's version {SCHEMA_VERSION}; regenerate the table with "
+                         f"package's version {SCHEMA_VERSION}{old}; regenerate the table with "
                          "'skyaware-sched tables build'", file=file)
     shape = []
     for axis in AXES:
@@ -98,6 +105,10 @@ def _check_structure(arrays: dict[str, np.ndarray], metadata: dict, file) -> Non
         shape.append(a.size)
     shape = tuple(shape)
     names = [f["name"] for f in metadata["fields"]]
+    for f in metadata["fields"]:
+        if f.get("part") not in FIELD_PARTS:
+            raise TableError(f"field '{f.get('name')}' has no valid 'part' (one of "
+                             f"{', '.join(FIELD_PARTS)})", file=file)
     if "bias_norm" not in names:
         raise TableError("no 'bias_norm' field", file=file)
     expected = set(AXES) | set(names) | {FLOOR_ARRAY}

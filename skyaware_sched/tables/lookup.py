@@ -9,14 +9,18 @@ instrument's standard exposure time ``t0`` and reference conditions):
   f = flux ratio x contrast ratio), p = 1; a correction may leave a higher power. The
   builder measures p at the grid's small-rho edge. ``bias_norm`` is then nearly flat in V
   and sky and interpolates accurately on a coarse magnitude grid (linearly);
-- the variance components of sigma (DESIGN.md, interfaces.md "Simulator grid API"), each
-  divided by its law and stored as a square root (interpolated linearly in dv, which
-  follows a component vanishing like dv^2, then linearly in log across V and sky, so any
-  power of rho is followed exactly): ``var_sky_photon`` ~ rho**p / F_star / t (p = 1),
-  ``var_read`` ~ rho**p / F_star^2 / t^2, ``var_star`` ~ rho**p / F_star / t (p measured;
-  components zero everywhere are absent). Since the simulator's means depend on (rho, dv)
-  only and its noise terms on rho divided by F_star or F_star^2 (simulate/engines.py), these
-  laws hold exactly in rho and t, and the stored fields are functions of rho and dv;
+- the variance components of sigma and of the correction noise (DESIGN.md, interfaces.md
+  "Simulator grid API"; each field's ``part`` in the metadata says which), each divided by
+  its law and stored as a square root (interpolated linearly in dv, which follows a
+  component vanishing like dv^2, then linearly in log across V and sky, so any power of rho
+  is followed exactly). Sigma: ``var_sky_photon`` ~ rho**p / F_star / t (p = 1),
+  ``var_read`` ~ rho**p / F_star^2 / t^2, ``var_star`` ~ rho**p / F_star / t (p = 2
+  uncorrected: the paired change of the star's noise); correction noise:
+  ``var_correction_read`` ~ rho**p / F_star^2 / t^2 and ``var_correction_star`` ~ rho**p /
+  F_star / t (p = 0: they do not depend on the sky). p is measured; components zero
+  everywhere are absent. Since the simulator's means depend on (rho, dv) only and its noise
+  terms on rho divided by F_star or F_star^2 (simulate/engines.py), these laws hold exactly
+  in rho and t, and the stored fields are functions of rho and dv;
 - ``floor_ms`` on the V axis, with a two-term model floor^2 = a / F_star + b / F_star^2 at
   t0 fitted by the builder (star photons ~1/t, read noise ~1/t^2) for exposure-time scaling.
 
@@ -53,6 +57,7 @@ from importlib import resources
 import numpy as np
 
 from ..errors import InputError
+from .conditions import StarConditions
 from .format import AXES, FLOOR_ARRAY, TableError, read_table_bytes, read_table_file
 
 _LOG2_10_04 = np.float32(0.4 * np.log2(10.0))  # 10**(-0.4 m) = 2**(-_LOG2_10_04 m)
@@ -135,10 +140,14 @@ class _Axis:
 class LookupResult:
     """Output of :meth:`ErrorTable.lookup`; arrays have the broadcast input shape (float32).
 
-    ``bias_ms`` signed contamination bias, ``sigma_ms`` the scatter contamination and its
-    correction add, ``total_ms`` = |bias| + sigma (the contamination error the budget
-    applies to), ``floor_ms`` the star's own photon + read noise (beside it, never inside),
-    ``flags`` :class:`LookupFlag` bits (uint8), ``variance_ms2`` the components of sigma^2.
+    ``bias_ms`` signed contamination bias, ``sigma_ms`` the scatter the solar-type sky adds
+    (its photons in the science fibre and in what a correction subtracts, the paired change
+    of the star's noise), ``total_ms`` = |bias| + sigma (the contamination error the budget
+    applies to), ``correction_noise_ms`` what the correction adds whatever the sky (sky-fibre
+    or bundle read noise, leaked star light), ``floor_ms`` the star's own photon + read noise,
+    ``random_ms`` = sqrt(floor^2 + correction_noise^2 + sigma^2) (the exposure's random RV
+    error; its systematic one is |bias|), ``flags`` :class:`LookupFlag` bits (uint8),
+    ``variance_ms2`` the components of sigma^2 and correction_noise^2.
     """
 
     bias_ms: np.ndarray
@@ -146,13 +155,16 @@ class LookupResult:
     total_ms: np.ndarray
     floor_ms: np.ndarray
     flags: np.ndarray
+    correction_noise_ms: np.ndarray
+    random_ms: np.ndarray
     variance_ms2: dict = field(default_factory=dict)
 
     def __getitem__(self, key):
         return getattr(self, key)
 
     def keys(self):
-        return ("bias_ms", "sigma_ms", "total_ms", "floor_ms", "flags")
+        return ("bias_ms", "sigma_ms", "total_ms", "correction_noise_ms", "floor_ms",
+                "random_ms", "flags")
 
 
 class ErrorTable:
@@ -188,6 +200,10 @@ class ErrorTable:
         self._min_contrast_mag = UNSAFE_BELOW_CONTRAST_MAG
         self._dv_max = np.float32(min(-self.dv_kms[0], self.dv_kms[-1]))
         self._has_nan = any(np.isnan(a).any() for a in self.arrays.values())
+        # effective-V offsets of the star under real conditions (None: a table without them)
+        cond = metadata.get("star_conditions")
+        self.star_conditions = (None if cond is None
+                                else StarConditions(cond, file=source or None))
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -225,7 +241,7 @@ class ErrorTable:
             # is_log: 0 (linear), else the power of the stored value (2: a square root)
             self._laws.append((k, name, np.float32(f["star_flux_power"]),
                                np.float32(f["sky_flux_power"]), float(f["exptime_power"]),
-                               _LOG_POWER[mode]))
+                               _LOG_POWER[mode], f["part"]))
 
     # -- lookup ---------------------------------------------------------------------------
     def lookup(self, vmag, sky_sb, dv_kms, exptime_s=None, *, nonsolar_sb=None) -> LookupResult:
@@ -261,7 +277,8 @@ class ErrorTable:
             raise InputError("exposure time must be > 0 s", field="exptime_s")
         n = V.size
         out = {k: np.empty(n, dtype=np.float32) for k in ("bias_ms", "sigma_ms", "total_ms",
-                                                          "floor_ms")}
+                                                          "correction_noise_ms", "floor_ms",
+                                                          "random_ms")}
         var_out = {name[:-5] + "_ms2": np.empty(n, dtype=np.float32)
                    for name in self._kernel_names if name != "bias_norm"}
         flags = np.empty(n, dtype=np.uint8)
@@ -300,8 +317,9 @@ class ErrorTable:
                 vals[k] = c0 + tv * (c1 - c0)
         x = np.exp2(_LOG2_10_04 * V)  # 1 / F_star, for the floor
         rt = None if T is None else np.float32(self.exptime_s) / T   # t0 / t
-        var_total = np.zeros(V.size, dtype=np.float32)
-        for k, name, p_star, p_sky, p_t, is_log in self._laws:
+        var_part = {"sigma": np.zeros(V.size, dtype=np.float32),
+                    "correction_noise": np.zeros(V.size, dtype=np.float32)}
+        for k, name, p_star, p_sky, p_t, is_log, part in self._laws:
             # physical = stored * F_star**p_star * F_sky**p_sky * (t/t0)**p_t, F = 10**(-0.4 m)
             arg = (p_star * V + p_sky * S) * (-_LOG2_10_04)
             if is_log == 2:  # interpolated log2 sqrt(value / law): one exp2 gives the value
@@ -319,8 +337,9 @@ class ErrorTable:
             if NS is not None and name == "var_sky_photon_norm":
                 val *= 1.0 + np.exp2(-_LOG2_10_04 * (NS - S))
             var_out[name[:-5] + "_ms2"][...] = val
-            var_total += val
-        np.sqrt(var_total, out=out["sigma_ms"])
+            var_part[part] += val
+        np.sqrt(var_part["sigma"], out=out["sigma_ms"])
+        np.sqrt(var_part["correction_noise"], out=out["correction_noise_ms"])
         np.add(np.abs(out["bias_ms"]), out["sigma_ms"], out=out["total_ms"])
 
         # floor: model sqrt(a/F + b/F^2) (F = star flux) times the tabulated correction
@@ -332,6 +351,11 @@ class ErrorTable:
         c = self._floor_corr
         corr = c[iv] + tv * (c[iv + 1] - c[iv])
         np.multiply(np.sqrt(a + b), corr, out=out["floor_ms"])
+        random = out["random_ms"]
+        np.multiply(out["floor_ms"], out["floor_ms"], out=random)
+        random += var_part["sigma"]
+        random += var_part["correction_noise"]
+        np.sqrt(random, out=random)
 
         # flags
         ax_v, ax_s = self._axes[0], self._axes[1]
@@ -363,6 +387,7 @@ class ErrorTable:
         V, S, D = np.meshgrid(self.vmag, self.sky_sb, self.dv_kms, indexing="ij")
         res = self.lookup(V, S, D, exptime_s)
         out = {"bias_ms": res.bias_ms, "sigma_ms": res.sigma_ms, "total_ms": res.total_ms,
+               "correction_noise_ms": res.correction_noise_ms,
                "floor_ms": res.floor_ms[:, 0, 0]}
         out.update(res.variance_ms2)
         return out
@@ -378,7 +403,8 @@ class ErrorTable:
         k = np.argmax(np.where(np.isnan(tot), -np.inf, tot), axis=2)  # NaN cells: NO_DATA
         take = lambda a: np.take_along_axis(a, k[..., None], axis=2)[..., 0]  # noqa: E731
         return {"total_ms": take(tot), "bias_ms": take(g["bias_ms"]),
-                "sigma_ms": take(g["sigma_ms"]), "dv_kms": self.dv_kms[k],
+                "sigma_ms": take(g["sigma_ms"]),
+                "correction_noise_ms": take(g["correction_noise_ms"]), "dv_kms": self.dv_kms[k],
                 "floor_ms": g["floor_ms"]}
 
     def summary(self) -> dict:
