@@ -1,8 +1,9 @@
-"""Figures of docs/simulation.md: the paper's Figs. 1, 3, 5, 7, fast vs Monte Carlo, and
-the sky-fibre imperfections (beyond the paper). Writes docs/figures/sim_*.png and prints
-the numbers quoted in the document.
+"""Figures of docs/simulation.md: the paper's Figs. 1, 3, 5, 7, fast vs Monte Carlo, the
+contamination error against the sky for each method, and the sky-fibre imperfections
+(beyond the paper). Writes docs/figures/sim_*.png and prints the numbers quoted in the
+document.
 
-    python docs/figures/make_sim_figures.py [--mc-realizations 200]
+    python docs/figures/make_sim_figures.py [--mc-realizations 200] [--only 1,3,5,7,mc,sky,imp]
 """
 from __future__ import annotations
 
@@ -129,26 +130,83 @@ def fig5_uncorrected(grids):
     plt.close(fig)
 
 
+def _mean_shift_1000(g):
+    """What a 1000-realisation run measures as the mean shift (rms): the bias and the
+    standard error of the mean of the paired difference, all its noise included."""
+    return np.sqrt(g.bias_ms ** 2 + (g.sigma_ms ** 2 + g.correction_noise_ms ** 2) / 1000)
+
+
 def fig7_corrected(grids):
-    fig, ax = plt.subplots(1, 4, figsize=(20, 4.3))
+    fig, ax = plt.subplots(2, 4, figsize=(20, 8.4))
     cs = grids["ccf_subtraction"]
-    paper = np.sqrt(cs.bias_ms ** 2 + cs.sigma_ms ** 2 / 1000).max(-1)
-    _panel(ax[0], paper, "CCF subtraction: mean shift a 1000-realisation run\nmeasures "
-           "(rms, sqrt(bias^2 + sigma^2/1000))", vmin=1e-4)
-    _panel(ax[1], cs.contamination_ms.max(-1), "CCF subtraction: |bias| + sigma")
-    _panel(ax[2], grids["model_subtraction"].contamination_ms.max(-1),
-           "model subtraction: |bias| + sigma")
-    _panel(ax[3], grids["broadband"].contamination_ms.max(-1), "broadband (bundle): |bias| + sigma")
+    _panel(ax[0, 0], _mean_shift_1000(cs).max(-1), "CCF subtraction: mean shift a "
+           "1000-realisation run\nmeasures (rms; the paper's metric)", vmin=1e-4)
+    _panel(ax[1, 0], grids["none"].contamination_ms.max(-1),
+           "no correction: |bias| + sigma", diag=True)
+    for j, m in enumerate(METHODS[1:], start=1):
+        g = grids[m]
+        _panel(ax[0, j], g.contamination_ms.max(-1), f"{m}: |bias| + sigma (the budget's)",
+               vmin=1e-4)
+        _panel(ax[1, j], g.correction_noise_ms.max(-1),
+               f"{m}: correction noise (beside the floor)", vmin=1e-4)
     for m in METHODS[1:]:
         g = grids[m]
         w = g.contamination_ms.max(-1)
-        pm = np.sqrt(g.bias_ms ** 2 + g.sigma_ms ** 2 / 1000).max(-1)
-        print(f"Fig7 {m}: worst |bias|+sigma {w.max():.3f} m/s (V<8.5: {w[V < 8.5].max():.3f});"
+        pm = _mean_shift_1000(g).max(-1)
+        c = g.correction_noise_ms.max(-1)
+        print(f"Fig7 {m}: worst |bias|+sigma {w.max():.3f} m/s (V<8.5: {w[V < 8.5].max():.4f});"
               f" 1000-run mean shift worst {pm.max() * 100:.2f} cm/s (V<8.5: "
-              f"{pm[V < 8.5].max() * 100:.3f} cm/s)")
-    fig.suptitle("Corrected residual contamination, NEID HR (cf. Roy et al. 2020 Fig. 7)")
+              f"{pm[V < 8.5].max() * 100:.3f} cm/s); correction noise {c.min():.4f}-"
+              f"{c.max():.3f} m/s")
+    fig.suptitle("Corrected residual contamination and what the correction costs, NEID HR "
+                 "(cf. Roy et al. 2020 Fig. 7)")
     fig.tight_layout()
     fig.savefig(OUT / "sim_fig7_corrected.png", dpi=110)
+    plt.close(fig)
+
+
+def fig_error_vs_sky():
+    """Contamination error (worst over dv) and random RV error against the sky, per method,
+    at V = 8, 10, 12: where each correction starts to pay."""
+    sky = np.arange(14.0, 24.001, 0.25)
+    dv = np.arange(-12.0, 12.001, 0.25)
+    vm = [8.0, 10.0, 12.0]
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.6), sharey=True)
+    colours = dict(zip(METHODS, ("k", "C0", "C1", "C2")))
+    for m in METHODS:
+        g = simulate_grid("neid-hr", m, vm, sky, dv)
+        cont = g.contamination_ms.max(-1)
+        rand = g.random_ms.max(-1)
+        for i, v in enumerate(vm):
+            ax[i].semilogy(sky, cont[i], "-", color=colours[m], label=f"{m}: |bias| + sigma")
+            ax[i].semilogy(sky, rand[i], ":", color=colours[m], lw=1,
+                           label=f"{m}: random error")
+            if m == "none":
+                continue
+            ref = none_cont[i]
+            pays = sky[cont[i] < ref]
+            under = sky[(cont[i] <= 0.1) & (ref > 0.1)]
+            print(f"error vs sky, V={v:g}, {m}: lower contamination error than none for sky "
+                  f"<= {pays.max() if pays.size else float('nan'):.2f}; under 10 cm/s where "
+                  f"none is not: sky {under.min() if under.size else float('nan'):.2f}-"
+                  f"{under.max() if under.size else float('nan'):.2f}; random error "
+                  f"{rand[i].min():.3f}-{rand[i].max():.3f} m/s (none "
+                  f"{none_rand[i].min():.3f})")
+        if m == "none":
+            none_cont, none_rand = cont, rand
+    for i, v in enumerate(vm):
+        ax[i].axhline(0.1, color="0.5", ls="--", lw=0.8)
+        ax[i].text(23.9, 0.11, "10 cm/s budget", ha="right", fontsize=7, color="0.4")
+        ax[i].set_title(f"V = {v:g}", fontsize=10)
+        ax[i].set_xlabel("solar-type sky (V mag/arcsec$^2$)")
+        ax[i].set_xlim(sky[0], sky[-1])
+        ax[i].invert_xaxis()
+    ax[0].set_ylabel("per 20-min exposure, worst over |dv| <= 12 km/s (m/s)")
+    ax[0].legend(fontsize=7, ncol=1)
+    fig.suptitle("Contamination error (solid, the budget's) and random RV error (dotted) vs "
+                 "sky, NEID HR")
+    fig.tight_layout()
+    fig.savefig(OUT / "sim_error_vs_sky.png", dpi=110)
     plt.close(fig)
 
 
@@ -162,7 +220,7 @@ def fig_fast_vs_mc(setup, n_real):
                                        seed=1, cell_key=(i,))
         for m in fast:
             mc[m].append(montecarlo_stats(samples[m], rv0))
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4))
+    fig, ax = plt.subplots(1, 3, figsize=(17, 4))
     for m, c in zip(fast, ("C0", "C1")):
         ax[0].plot(DV, fast[m].bias_ms[0, 0], c, label=f"{m} fast")
         ax[0].errorbar(dv, [x["bias_ms"] for x in mc[m]], [x["bias_se_ms"] for x in mc[m]],
@@ -170,8 +228,14 @@ def fig_fast_vs_mc(setup, n_real):
         ax[1].plot(DV, fast[m].sigma_ms[0, 0], c, label=f"{m} fast")
         ax[1].errorbar(dv, [x["sigma_ms"] for x in mc[m]], [x["sigma_se_ms"] for x in mc[m]],
                        fmt="o", color=c, ms=4, label=f"{m} Monte Carlo")
+        if m != "none":
+            ax[2].plot(DV, fast[m].correction_noise_ms[0, 0], c, label=f"{m} fast")
+            ax[2].errorbar(dv, [x["correction_noise_ms"] for x in mc[m]],
+                           [x["correction_noise_se_ms"] for x in mc[m]], fmt="o", color=c,
+                           ms=4, label=f"{m} Monte Carlo")
     ax[0].set_ylabel("bias (m/s)")
     ax[1].set_ylabel("sigma (m/s)")
+    ax[2].set_ylabel("correction noise (m/s)")
     for a in ax:
         a.set_xlabel("dv (km/s)")
         a.legend(fontsize=8)
@@ -213,9 +277,9 @@ def fig_imperfections():
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--mc-realizations", type=int, default=200)
-    ap.add_argument("--only", default=None, help="comma list: 1,3,5,7,mc,imp")
+    ap.add_argument("--only", default=None, help="comma list: 1,3,5,7,mc,sky,imp")
     args = ap.parse_args()
-    only = set(args.only.split(",")) if args.only else {"1", "3", "5", "7", "mc", "imp"}
+    only = set(args.only.split(",")) if args.only else {"1", "3", "5", "7", "mc", "sky", "imp"}
     setup = get_setup("neid-hr")
     print(f"NEID HR CCF: FWHM {setup.fit0.fwhm_kms:.3f} km/s, contrast {setup.fit0.contrast:.3f},"
           f" zero point {setup.rv0 * 1000:.1f} m/s, {setup.op.lines_used} mask lines used")
@@ -231,6 +295,8 @@ def main():
             fig7_corrected(grids)
     if "mc" in only:
         fig_fast_vs_mc(setup, args.mc_realizations)
+    if "sky" in only:
+        fig_error_vs_sky()
     if "imp" in only:
         fig_imperfections()
 

@@ -5,7 +5,8 @@
 Queries every table half-way between its nodes (V and sky +0.25 mag on the 0.5-mag grid,
 dv between dv nodes) and compares with ``simulate_grid`` at the same points (same engine and
 reference conditions). Errors: bias and sigma errors relative to the worst case over dv of
-|bias| + sigma at that (V, sky); sigma relative to itself; floor. By regime of sky - V (mag);
+|bias| + sigma at that (V, sky); sigma and the correction noise relative to themselves;
+floor. By regime of sky - V (mag);
 points with the sky brighter than the star are not simulated.
 The numbers quoted in docs/tables.md come from this script.
 """
@@ -28,7 +29,7 @@ def check(table, regimes=((2.0, np.inf), (0.0, 2.0))):
     Vq = table.vmag[:-1] + hv
     Sq = table.sky_sb[:-1] + hs
     shape = (Vq.size, Sq.size, dvq.size)
-    bias, sigma, floor = (np.full(shape, np.nan) for _ in range(3))
+    bias, sigma, corr, floor = (np.full(shape, np.nan) for _ in range(4))
     for i, v in enumerate(Vq):   # the simulator is not asked where the sky outshines the star
         ok = np.flatnonzero(Sq - v >= 0)
         if ok.size == 0:
@@ -39,6 +40,7 @@ def check(table, regimes=((2.0, np.inf), (0.0, 2.0))):
         except np.linalg.LinAlgError:
             continue
         bias[i, ok], sigma[i, ok], floor[i, ok] = g.bias_ms[0], g.sigma_ms[0], g.floor_ms[0]
+        corr[i, ok] = g.correction_noise_ms[0]
     r = table.lookup(Vq[:, None, None], Sq[None, :, None], dvq[None, None, :])
     tot = np.abs(bias) + sigma
     worst = np.nanmax(tot, axis=2, keepdims=True)
@@ -46,12 +48,15 @@ def check(table, regimes=((2.0, np.inf), (0.0, 2.0))):
     es = np.abs(r.sigma_ms / sigma - 1)
     esw = np.abs(r.sigma_ms - sigma) / worst
     ef = np.abs(r.floor_ms / floor - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ec = np.where(corr > 0, np.abs(r.correction_noise_ms / corr - 1), 0.0)
     contrast = (Sq[None, :] - Vq[:, None])[..., None] * np.ones_like(eb)
     out = {}
     for lo, hi in regimes:
         sel = (contrast >= lo) & (contrast < hi) & np.isfinite(eb) & np.isfinite(es)
         out[(lo, hi)] = (float(np.max(eb[sel])), float(np.max(esw[sel])),
-                         float(np.max(es[sel])), float(np.max(ef[sel])), int(sel.sum()))
+                         float(np.max(es[sel])), float(np.max(ef[sel])),
+                         float(np.nanmax(ec[sel])), int(sel.sum()))
     return out, dvq.size
 
 
@@ -67,10 +72,11 @@ def main(argv=None):
     for m in methods:
         table = load_table(args.instrument, m)
         res, n_dv = check(table)
-        for (lo, hi), (eb, esw, es, ef, n) in res.items():
+        for (lo, hi), (eb, esw, es, ef, ec, n) in res.items():
             print(f"{args.instrument}/{m:<18} sky-V in [{lo:g}, {hi:g}) mag: max error of "
                   f"bias {eb * 100:.3f}% and sigma {esw * 100:.3f}% of the worst case; "
-                  f"sigma {es * 100:.3f}% of itself; floor {ef * 100:.4f}% ({n} points)")
+                  f"sigma {es * 100:.3f}% of itself; correction noise {ec * 100:.3f}% of "
+                  f"itself; floor {ef * 100:.4f}% ({n} points)")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,8 @@ One figure per instrument with a packaged table (or a table in DIR): a panel per
 method (uncorrected first) with the max over dv of |bias| + sigma on the (V, sky) grid at
 the instrument's standard exposure time, and the noise-floor panel (Roy et al. 2020,
 figs. 5-8 style). Also prints the figures used in docs/tables.md and, for the packaged
-tables, rewrites its "sizes" block (between ``<!-- sizes:begin -->`` and ``<!-- sizes:end -->``).
+tables, rewrites its "sizes" block (between ``<!-- sizes:begin -->`` and ``<!-- sizes:end -->``)
+and its "conditions" block (each instrument's measured star-condition offsets).
 """
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ def main(argv=None):
         for inst, method in available_tables():
             by_inst[inst].append(load_table(inst, method))
     out = Path(args.out)
-    rows = []
+    rows, conditions = [], []
     for inst, tables in sorted(by_inst.items()):
         tables.sort(key=lambda t: METHOD_ORDER.index(t.method)
                     if t.method in METHOD_ORDER else 99)
@@ -55,8 +56,11 @@ def main(argv=None):
             print(f"  {t.method:<18} worst over V 6-12, sky 16-22: {np.max(sub[ok]):9.4g} m/s;"
                   f" whole grid (finite): {np.nanmax(tot):9.4g} m/s")
             rows.append(_size_row(t, float(np.max(sub[ok]))))
+        conditions.append(_conditions_row(tables[0]))
     if not args.dir:
-        _write_sizes(rows, Path(__file__).parents[1] / "tables.md")
+        doc = Path(__file__).parents[1] / "tables.md"
+        _write_sizes(rows, doc)
+        _write_block(doc, "conditions", conditions)
 
 
 def _size_row(t, worst_ms: float):
@@ -69,6 +73,21 @@ def _size_row(t, worst_ms: float):
     return (t.instrument, t.method, size,
             f"| {t.instrument} | {t.method} | {size / 1000:.0f} kB | {fields} | {invalid} | "
             f"{worst_ms:.3g} |")
+
+
+def _conditions_row(t) -> str:
+    """Markdown row of the docs/tables.md conditions block (the same for every method)."""
+    c = t.metadata["star_conditions"]
+    return (f"| {t.instrument} | {c['extinction_v']:g} ({c['site']}) | {c['k_ccf']:.3f} | "
+            f"{c['seeing_slope_mag_per_arcsec']:.2f} (at {c['reference']['seeing_arcsec']:g}\") |")
+
+
+def _write_block(doc: Path, name: str, lines):
+    text = doc.read_text()
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    a, b = text.index(begin), text.index(end)
+    doc.write_text(text[:a + len(begin)] + "\n" + "\n".join(lines) + "\n" + text[b:])
+    print(f"wrote the {name} block of {doc}")
 
 
 def _write_sizes(rows, doc: Path):

@@ -24,8 +24,8 @@ from ..outputs import jsonable
 from ..parallel import run_tasks
 from ..simulate.api import get_setup
 from ..simulate.conditions import condition_offsets
-from .format import FLOOR_ARRAY, KIND, SCHEMA_VERSION, canonical_json, read_table_file, \
-    write_table_file
+from .format import FLOOR_ARRAY, KIND, SCHEMA_VERSION, TableError, canonical_json, \
+    read_table_file, write_table_file
 from .lookup import table_filename
 
 #: Laws of the stored fields (interfaces.md "Simulator grid API", simulate/engines.py):
@@ -491,17 +491,22 @@ def build_tables(config: BuildConfig, out_dir, *, instruments=None, methods=None
         log(f"{inst.id}: {len(tables)} table(s) simulated in {dt:.1f} s")
         for d in done[-len(tables):]:
             d["instrument_seconds"] = round(dt, 1)
-        write_index(out_dir)
+        write_index(out_dir, log=log)
     return done
 
 
-def write_index(out_dir) -> list[dict]:
+def write_index(out_dir, log=print) -> list[dict]:
     """(Re)write ``index.json``: every table file in ``out_dir`` with its checksum (each file
-    is read and verified)."""
+    is read and verified). A file this package cannot read (another schema version, while a
+    rebuild is under way) is left out of the index, and ``log`` says so."""
     out_dir = Path(out_dir)
     entries = []
     for path in sorted(out_dir.glob("*__*.npz")):
-        _, meta = read_table_file(path)
+        try:
+            _, meta = read_table_file(path)
+        except TableError as exc:
+            log(f"index.json: left out {path.name} ({exc})")
+            continue
         entries.append({"instrument": meta["instrument"], "method": meta["method"],
                         "file": path.name, "checksum": meta["checksum"]})
     entries.sort(key=lambda e: (e["instrument"], e["method"]))
