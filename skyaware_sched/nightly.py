@@ -29,7 +29,8 @@ import numpy as np
 import pandas as pd
 
 from .errors import InputError
-from .forecast import Conditions, Forecast, ObservingLimits, forecast_exposures, night_slots
+from .forecast import (Conditions, Forecast, ObservingLimits, default_method, forecast_exposures,
+                       night_slots)
 from .instruments import load_instrument
 from .limits import NIGHT_GRID_CELLS, QUEUE_STEP_MIN, WORKERS, check, check_count
 from .magnitudes import NO_MAGNITUDE_REASON
@@ -51,6 +52,9 @@ ASTROPLAN_MOON_SEPARATION_DEG = 30.0
 #: 279 s of a 300 s run for 235 targets)
 ASTROPLAN_MAX_TARGETS = 100
 REASON_ALREADY_OBSERVED = "already observed tonight"
+#: short names of the correction methods in the printed queue
+METHOD_ABBREV = {"none": "none", "ccf_subtraction": "ccf", "model_subtraction": "model",
+                 "broadband": "bund"}
 
 
 @dataclass
@@ -113,9 +117,10 @@ def exposure_table(plan: NightPlan, result) -> pd.DataFrame:
     """The exposures of ``result`` with the forecast at each (target, slot) joined on."""
     ex = result.exposures
     columns = ["target", "start_utc", "end_utc", "exptime_s", "altitude_deg", "airmass",
-               "moon_sep_deg", "sky_solar_sb", "dv_kms", "bias_ms", "sigma_ms", "total_ms",
-               "floor_ms", "over_budget", "priority", "visit", "exposure", "vmag", "vmag_source",
-               "sptype", "star_type", "table_sptype"]
+               "moon_sep_deg", "sky_solar_sb", "dv_kms", "method", "method_reason", "bias_ms",
+               "sigma_ms", "total_ms", "correction_noise_ms", "floor_ms", "random_ms",
+               "over_budget", "needs_measured_sky", "priority", "visit", "exposure", "vmag",
+               "vmag_source", "sptype", "star_type", "table_sptype"]
     if ex is None or not len(ex):
         return pd.DataFrame(columns=columns)
     fc = plan.forecast
@@ -124,10 +129,15 @@ def exposure_table(plan: NightPlan, result) -> pd.DataFrame:
     si = np.clip(ex["slot"].to_numpy(dtype=int), 0, fc.shape[1] - 1)
     out = pd.DataFrame({"target": ex["target"].to_numpy(), "start_utc": ex["start_utc"],
                         "end_utc": ex["end_utc"], "exptime_s": ex["exptime_s"]})
-    for key in ("altitude_deg", "airmass", "moon_sep_deg", "sky_solar_sb", "dv_kms", "bias_ms",
-                "sigma_ms", "total_ms", "floor_ms"):
+    for key in ("altitude_deg", "airmass", "moon_sep_deg", "sky_solar_sb", "dv_kms"):
+        out[key] = np.asarray(getattr(fc, key))[ti, si]
+    out["method"] = np.asarray(fc.method_used)[ti, si]
+    out["method_reason"] = np.asarray(fc.method_reason)[ti, si]
+    for key in ("bias_ms", "sigma_ms", "total_ms", "correction_noise_ms", "floor_ms",
+                "random_ms"):
         out[key] = np.asarray(getattr(fc, key))[ti, si]
     out["over_budget"] = out["total_ms"] > plan.budget_ms
+    out["needs_measured_sky"] = np.asarray(fc.needs_measured_sky)[ti, si]
     for key in ("priority", "visit", "exposure"):
         out[key] = ex[key].to_numpy()
     out["vmag"] = np.asarray(fc.targets.vmag, dtype=float)[ti]
@@ -145,7 +155,7 @@ def exposure_table(plan: NightPlan, result) -> pd.DataFrame:
 
 @notes_from_warnings  # e.g. beyond the IERS tables: one note in queue.json, not 43 warnings
 def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
-               method: str = "none", budget=10 * u.cm / u.s, time_limit_s: float = 30.0,
+               method: str | None = None, budget=10 * u.cm / u.s, time_limit_s: float = 30.0,
                seed: int = 0, num_workers: int = 2, deterministic_time: float | None = None,
                step=1 * u.min, slews: bool = False, acquisition_s: float | None = None,
                baselines=("greedy",), conditions: Conditions | None = None,
@@ -158,6 +168,10 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
     targets : TargetList
     night : local date (str ``YYYY-MM-DD`` or ``datetime.date``) on which the night begins
     site : default the instrument's site
+    method : correction method; None: the method of ``table`` if one table is given, else
+        ``"auto"`` where the instrument has more than one (the forecast chooses per
+        exposure and says why), else its only one
+    table : an ErrorTable, or for ``auto`` a {method: ErrorTable} dict
     budget : Quantity (velocity); per-exposure contamination budget (hard constraint)
     time_limit_s, seed, num_workers, deterministic_time : CP-SAT controls (a deterministic
         time limit makes the result reproducible for a fixed seed and worker count)
@@ -174,6 +188,9 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
     """
     inst = load_instrument(instrument)
     site = load_site(site if site is not None else inst.site)
+    if method is None:   # a single table given: its method; else auto where there are several
+        method = table.method if table is not None and not isinstance(table, dict) \
+            else default_method(inst)
     budget_ms = float(u.Quantity(budget, u.m / u.s).value)
     limits = limits or ObservingLimits()
     unknown = set(baselines) - {"greedy", "astroplan"}
@@ -222,6 +239,7 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                             budget=budget_ms * u.m / u.s, limits=limits, conditions=conditions,
                             table=table)
     forecast_s = time.perf_counter() - t0
+    notes += _sky_notes(fc)
     acquisition_s = inst.acquisition_s if acquisition_s is None else acquisition_s
     overheads = Overheads.wiyn_like(readout_s=inst.readout_s) if slews else \
         Overheads.fixed(acquisition_s=acquisition_s, readout_s=inst.readout_s)
@@ -232,7 +250,8 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
         priority=active.priority, exptime_s=fc.exptime_s,
         exposures_per_visit=n_exp, visits=visits,
         min_spacing_h=np.nan_to_num(active.min_separation_h, nan=0.0),
-        observable=fc.observable, contamination_ms=np.where(fc.unsafe, np.inf, fc.total_ms),
+        observable=fc.observable,
+        contamination_ms=np.where(fc.unsafe | fc.needs_measured_sky, np.inf, fc.total_ms),
         airmass=fc.airmass, alt_deg=fc.altitude_deg, az_deg=fc.azimuth_deg,
         coords=active.coords, location=site.location,
         budget=Budget(per_exposure_ms=budget_ms), overheads=overheads)
@@ -317,6 +336,17 @@ def _refine_reasons(result, precise: list[str]):
         frame["reason"] = better
 
 
+def _sky_notes(fc: Forecast) -> list:
+    """Notes on the slots the forecast cannot certify without a measured sky."""
+    needs = np.asarray(fc.needs_measured_sky) & np.asarray(fc.observable)
+    if not needs.any():
+        return []
+    return [f"needs a measured sky: {int(needs.sum())} of {int(fc.observable.sum())} "
+            "observable (target, slot) pairs have the Moon or twilight up under a "
+            "transparency below 1, where clouds scatter that light into the fibre; they are "
+            "not scheduled (give the measured sky brightness, --sky)"]
+
+
 def summary_text(plan: NightPlan) -> str:
     """The table the CLI prints: the queue, then the comparison with the baselines."""
     ex = exposure_table(plan, plan.result)
@@ -325,17 +355,28 @@ def summary_text(plan: NightPlan) -> str:
     lines += [f"  note: {n}" for n in plan.notes]
     lines.append("")
     lines.append(f"{'start UTC':<17} {'target':<14} {'exp s':>6} {'alt':>5} {'X':>5} "
-                 f"{'moon':>5} {'sky':>6} {'dv':>6} {'bias':>7} {'sigma':>6} {'total':>6}")
+                 f"{'moon':>5} {'sky':>6} {'dv':>6} {'method':<8} {'bias':>7} {'sigma':>6} "
+                 f"{'total':>6} {'random':>6}")
     lines.append(f"{'':<17} {'':<14} {'':>6} {'deg':>5} {'':>5} {'deg':>5} "
-                 f"{'mag':>6} {'km/s':>6} {'cm/s':>7} {'cm/s':>6} {'cm/s':>6}")
+                 f"{'mag':>6} {'km/s':>6} {'':<8} {'cm/s':>7} {'cm/s':>6} {'cm/s':>6} "
+                 f"{'cm/s':>6}")
+    reasons = {}
     for _, r in ex.iterrows():
+        key = reasons.setdefault(r["method_reason"], len(reasons) + 1)
         lines.append(f"{str(r['start_utc'])[:16]:<17} {str(r['target'])[:14]:<14} "
                      f"{r['exptime_s']:6.0f} {r['altitude_deg']:5.1f} {r['airmass']:5.2f} "
                      f"{r['moon_sep_deg']:5.0f} {_fmt(r['sky_solar_sb'], 6, 2)} "
-                     f"{_fmt(r['dv_kms'], 6, 1)} {r['bias_ms'] * 100:7.2f} "
-                     f"{r['sigma_ms'] * 100:6.2f} {r['total_ms'] * 100:6.2f}")
+                     f"{_fmt(r['dv_kms'], 6, 1)} {METHOD_ABBREV.get(r['method'], r['method'])[:5]:<5}"
+                     f"({key}) {r['bias_ms'] * 100:7.2f} {r['sigma_ms'] * 100:6.2f} "
+                     f"{r['total_ms'] * 100:6.2f} {r['random_ms'] * 100:6.2f}")
     if not len(ex):
         lines.append("  (no exposures)")
+    else:
+        lines.append("  method: " + ", ".join(f"{v} = {k}" for k, v in METHOD_ABBREV.items()
+                                              if k in set(ex["method"])) + "; why:")
+        lines += [f"  ({i}) {reason}" for reason, i in reasons.items()]
+        lines.append("  total = |bias| + sigma (the budget's); random = sqrt(floor^2 + "
+                     "correction noise^2 + sigma^2)")
     un = plan.result.unscheduled
     if len(un):
         lines.append("")

@@ -88,6 +88,10 @@ def test_tonight_queue_within_budget_and_replan(table_dir):
 
 def test_tonight_method_changes_the_queue(table_dir):
     at = make_app()
+    assert at.sidebar.selectbox(key="method_neid-hr").value == "auto"   # the default
+    assert set(queue(at)["method"]) <= {"none", "ccf_subtraction", "model_subtraction",
+                                        "broadband"}
+    at.sidebar.selectbox(key="method_neid-hr").set_value("none").run()
     q_none = queue(at)
     at.sidebar.selectbox(key="method_neid-hr").set_value("ccf_subtraction").run()
     assert not at.exception
@@ -101,6 +105,21 @@ def test_tonight_method_changes_the_queue(table_dir):
     ratio = both["sigma (cm/s)_ccf"] / both["sigma (cm/s)_none"]
     assert np.allclose(ratio, np.sqrt(2.0), rtol=0.02)
     assert "ccf_subtraction" in " ".join(c.value for c in at.caption)
+
+
+def test_tonight_clouds_need_a_measured_sky(table_dir):
+    """Transparency below 1 without a measured sky: the moonlit slots are not scheduled and
+    the page says why; a measured sky lifts it."""
+    at = make_app()
+    clear = len(queue(at))
+    at.sidebar.slider(key="transparency").set_value(0.7).run()
+    assert not at.exception
+    assert any("needs a measured sky" in w.value.lower() for w in at.warning)
+    assert len(queue(at)) < clear
+    at.sidebar.checkbox(key="sky_measured").check().run()
+    at.sidebar.number_input(key="sky_sb").set_value(20.5).run()
+    assert not at.exception
+    assert not any("needs a measured sky" in w.value.lower() for w in at.warning)
 
 
 def test_upload_errors_show_row_and_column(table_dir):
@@ -162,10 +181,11 @@ def test_target_explorer(table_dir):
 def test_tables_page(table_dir):
     at = make_app("Tables")
     charts_all = len(at.get("vega_lite_chart"))
-    assert charts_all >= 3 + 3  # a heatmap per method, then the curves
+    n_methods = len(at.multiselect(key="tables_methods").value)
+    assert charts_all >= n_methods + 3  # a heatmap per method, then the curves
     at.multiselect(key="tables_methods").set_value(["none"]).run()
     assert not at.exception
-    assert len(at.get("vega_lite_chart")) == charts_all - 2
+    assert len(at.get("vega_lite_chart")) == charts_all - (n_methods - 1)
     specs = [json.loads(c.proto.spec) for c in at.get("vega_lite_chart")]
     at.slider(key="tables_vmag").set_value(4.0).run()
     specs2 = [json.loads(c.proto.spec) for c in at.get("vega_lite_chart")]

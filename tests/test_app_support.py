@@ -14,7 +14,7 @@ CORRECTED_BIAS_FRACTION = 0.1
 
 
 def write_analytic_tables(directory: Path, instrument: str = "neid-hr") -> dict:
-    """``<instrument>__<method>.npz`` for none and the sky-fibre corrections.
+    """``<instrument>__<method>.npz`` for none, the sky-fibre corrections and the bundle.
 
     'none' is the peak-pulling law of test_tables.py; the corrections keep
     CORRECTED_BIAS_FRACTION of its bias and have twice its sky-photon and read-noise
@@ -28,7 +28,8 @@ def write_analytic_tables(directory: Path, instrument: str = "neid-hr") -> dict:
     vs, vr = analytic_var(V, S, D)
     paths = {}
     for method, fb, fv in (("none", 1.0, 1.0), ("ccf_subtraction", CORRECTED_BIAS_FRACTION, 2.0),
-                           ("model_subtraction", CORRECTED_BIAS_FRACTION, 2.0)):
+                           ("model_subtraction", CORRECTED_BIAS_FRACTION, 2.0),
+                           ("broadband", CORRECTED_BIAS_FRACTION, 2.0)):
         arrays, meta = assemble_table(
             instrument=instrument, method=method, vmag=vmag, sky_sb=sky, dv_kms=dv,
             bias_ms=fb * analytic_bias(V, S, D),

@@ -71,13 +71,41 @@ def test_observability_matches_astroplan(fc, targets, slots):
     assert fc.observable.any() and not fc.observable.all()
 
 
-def test_components_add_and_total_definition(fc):
-    total = np.abs(fc.bias_ms) + fc.sigma_ms
-    np.testing.assert_allclose(fc.total_ms, total, rtol=1e-6)
-    # the solar sky is the flux sum of its components
-    solar = sum(sb_to_nl(getattr(fc, f"sky_{c}_sb")) for c in ("moon", "twilight", "zodiacal"))
-    np.testing.assert_allclose(sb_to_nl(fc.sky_solar_sb), solar, rtol=1e-6)
-    assert np.all(fc.sky_total_sb <= fc.sky_solar_sb + 1e-9)
+def _without_rv_error(targets):
+    """A copy of ``targets`` with exact RVs (no worst case over an RV uncertainty)."""
+    exact = targets[np.arange(len(targets))]
+    exact.rv_err_kms = np.zeros(len(exact))
+    return exact
+
+
+def test_contamination_error_follows_the_peak_pulling_law(targets, slots, table):
+    """Hand-computed from the analytic table's laws (test_tables.py, FACTS 2), per block:
+    the bias is the SUM over the solar components of f dv exp(-dv^2 / 4 s^2), each at its
+    own brightness and dv; sigma is the photon noise of the WHOLE sky in the fibre (solar
+    and non-solar: airglow adds noise, no bias) plus the read term; what the budget
+    consumes is |bias| + sigma; the floor is the star's alone."""
+    from test_tables import analytic_bias, analytic_floor, analytic_var
+
+    fc = forecast_exposures(_without_rv_error(targets), slots, "kpno", table=table,
+                            exptime_s=600.0)
+    sel = fc.observable
+    v = fc.vmag_eff[sel]
+    bias = np.zeros(sel.sum())
+    for c in ("moon", "twilight", "zodiacal"):
+        sky = getattr(fc, f"sky_{c}_sb")[sel]
+        present = sky < 30.0
+        dv = np.where(present, getattr(fc, f"dv_{c}_kms")[sel], 0.0)
+        bias += np.where(present, analytic_bias(v, np.where(present, sky, 30.0), dv), 0.0)
+    var_sky, var_read = analytic_var(v, fc.sky_total_sb[sel],
+                                     np.nan_to_num(fc.dv_kms[sel]), t=600.0)
+    sigma = np.sqrt(var_sky + var_read)
+    big = np.abs(bias) > 1e-3 * sigma
+    np.testing.assert_allclose(fc.bias_ms[sel][big], bias[big], rtol=0.02)
+    np.testing.assert_allclose(fc.sigma_ms[sel], sigma, rtol=0.02)
+    np.testing.assert_allclose(fc.total_ms[sel], np.abs(bias) + sigma, rtol=0.02)
+    np.testing.assert_allclose(fc.floor_ms[sel], analytic_floor(v, t=600.0), rtol=0.02)
+    # the sky that brings noise is brighter than the sunlight alone (airglow, city light)
+    assert np.all(fc.sky_total_sb[sel] < fc.sky_solar_sb[sel])
 
 
 def test_bias_follows_moon_dv_sign(fc):
@@ -103,11 +131,25 @@ def test_block_bias_is_time_average(targets, slots, table):
     assert np.all(long.sigma_ms[:, :n] >= np.sqrt(var3 / 9) * 0.999)
 
 
-def test_visit_sigma_averages_down_bias_does_not(targets, slots, table):
-    one = forecast_exposures(targets, slots, "kpno", table=table, exptime_s=300.0,
+def test_two_binned_exposures_against_one_long_one(targets, slots, table):
+    """Physics of binning, hand-computed: two back-to-back 300-s exposures cover the same
+    600 s as one 600-s exposure, so their mean has the same bias; binned, their sky photon
+    noise equals the long exposure's (photon variance ~ 1/t), their read noise is twice
+    the long one's read variance (two read-outs of 1/t^2 each, over 2 in the mean):
+    visit sigma^2 = sigma_600^2 + var_read(600)."""
+    from test_tables import analytic_var
+
+    exact = _without_rv_error(targets)
+    two = forecast_exposures(exact, slots, "kpno", table=table, exptime_s=300.0,
                              exposures_per_visit=2)
-    np.testing.assert_allclose(one.visit_total_ms,
-                               np.abs(one.bias_ms) + one.sigma_ms / np.sqrt(2), rtol=1e-6)
+    one = forecast_exposures(exact, slots, "kpno", table=table, exptime_s=600.0)
+    sel = one.observable & two.observable
+    np.testing.assert_allclose(two.bias_ms[sel], one.bias_ms[sel], rtol=1e-3, atol=1e-9)
+    _, var_read = analytic_var(one.vmag_eff[sel], 20.0, 0.0, t=600.0)
+    visit_sigma = two.visit_total_ms[sel] - np.abs(two.bias_ms[sel])
+    np.testing.assert_allclose(visit_sigma, np.sqrt(one.sigma_ms[sel] ** 2 + var_read),
+                               rtol=0.01)
+    np.testing.assert_allclose(two.visit_random_ms[sel], two.random_ms[sel] / np.sqrt(2))
 
 
 def test_measured_sky_scales_bias_linearly(targets, slots, table):
@@ -190,10 +232,11 @@ def test_segments_equal_separate_runs(targets, table):
 
 
 def test_every_forecast_carries_the_same_arrays(fc, targets, slots, table):
-    from skyaware_sched.forecast import BOOL_ARRAYS, FLOAT_ARRAYS, PER_TIME_ARRAYS
+    from skyaware_sched.forecast import BOOL_ARRAYS, FLOAT_ARRAYS, PER_TIME_ARRAYS, STR_ARRAYS
 
     empty = forecast_exposures(targets[[]], slots, "kpno", table=table)
-    assert set(fc.arrays) == set(FLOAT_ARRAYS) | set(BOOL_ARRAYS) == set(empty.arrays)
+    assert set(fc.arrays) == set(FLOAT_ARRAYS) | set(BOOL_ARRAYS) | set(STR_ARRAYS) \
+        == set(empty.arrays)
     assert set(fc.per_time) == set(PER_TIME_ARRAYS) == set(empty.per_time)
 
 

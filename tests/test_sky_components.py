@@ -59,13 +59,23 @@ def test_ecliptic_coordinates():
 
 
 # --- dark sky ------------------------------------------------------------------------
-def test_dark_sky_split_adds_back_to_the_measured_zenith_sky():
+def test_dark_sky_split_matches_published_shares():
+    """Benn & Ellison 1998 (La Palma, solar minimum, high ecliptic latitude): airglow :
+    zodiacal = 2.5 : 1, i.e. zodiacal light 29% of a dark zenith sky; a brighter sky
+    (solar maximum, light pollution) leaves it a smaller share (Leinert et al. 1998: the
+    zodiacal light does not follow the solar cycle's airglow). Every site's split: the
+    zodiacal light between Leinert's 23.01 (90 deg elongation, latitude 45) and 23.33 (the
+    ecliptic pole) V above the atmosphere, extinguished at zenith; its share 10-30%; the
+    airglow the largest part; the site's measured light-pollution share kept."""
     for sid in site_ids():
         s = load_site(sid)
         d = split_dark_sky(s.dark_zenith_v, s.light_pollution_fraction, s.extinction_v)
-        assert d.airglow_nl + d.light_pollution_nl + d.zodiacal_nl == pytest.approx(d.total_nl)
-        assert float(nl_to_sb(d.total_nl)) == pytest.approx(s.dark_zenith_v, abs=1e-9)
-        assert d.airglow_nl > 0 and d.zodiacal_nl > 0
+        total = sb_to_nl(s.dark_zenith_v)
+        zodi_sb = float(nl_to_sb(d.zodiacal_nl))
+        assert 23.01 + s.extinction_v < zodi_sb < 23.33 + s.extinction_v, sid
+        assert 0.10 < d.zodiacal_nl / total < 0.30, sid
+        assert d.airglow_nl > max(d.zodiacal_nl, d.light_pollution_nl), sid
+        assert d.light_pollution_nl / total == pytest.approx(s.light_pollution_fraction)
 
 
 def test_lapalma_airglow_to_zodiacal_ratio_matches_benn_ellison():

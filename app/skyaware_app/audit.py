@@ -89,12 +89,17 @@ def render(inp: Inputs):
                                                         "jd_utc", "mjd_utc"],
                          key="audit_time_format")
     fmt = None if fmt.startswith("(") else fmt
-    table, _ = get_table(inp.instrument, inp.method)
+    if inp.audit_method != inp.method:
+        st.caption(f"The audit predicts the bias present in RVs already measured, so it uses "
+                   f"the correction the pipeline applied: the file's method column, else "
+                   f"**{inp.audit_method}** (the sidebar's **{inp.method}** is a planning "
+                   "choice).")
+    table, _ = get_table(inp.instrument, inp.audit_method)
     try:
         with st.spinner("Auditing the epochs..."):
             result = run_audit(hashlib.sha256(data).hexdigest()[:16], data, name, key, targets,
-                               inp.instrument, inp.method, inp.site, float(inp.budget_cm_s),
-                               table_key(table), table, star, fmt)
+                               inp.instrument, inp.audit_method, inp.site,
+                               float(inp.budget_cm_s), table_key(table), table, star, fmt)
     except InputError as exc:
         show_input_error(exc, what="epochs file", file=name if exc.file == name else None)
         return

@@ -25,7 +25,7 @@ import astropy.units as u
 import streamlit as st
 
 from skyaware_sched.errors import InputError
-from skyaware_sched.forecast import night_slots
+from skyaware_sched.forecast import AUTO, Conditions, night_slots
 from skyaware_sched.instruments import instrument_ids, load_instrument
 from skyaware_sched.nightly import plan_night
 from skyaware_sched.outputs import markdown_text
@@ -61,10 +61,18 @@ class Inputs:
     time_limit_s: float
     step_min: float
     astroplan_baseline: bool
+    transparency: float = 1.0       # measured transparency (star flux fraction)
+    sky_sb: float | None = None     # measured total V sky, mag/arcsec^2 (None: the model's)
 
     @property
     def budget_ms(self) -> float:
         return self.budget_cm_s / 100.0
+
+    @property
+    def audit_method(self) -> str:
+        """The method the audit assumes for epochs without one: what a pipeline applied,
+        never ``auto`` (a planning choice): ``none`` then."""
+        return "none" if self.method == AUTO else self.method
 
 
 # ----------------------------------------------------------------------------- errors
@@ -164,7 +172,15 @@ def _load_table(instrument: str, method: str, table_dir: str, packaged: bool):
 
 
 def get_table(instrument: str, method: str):
-    """(ErrorTable or None, message): the table for an instrument and method."""
+    """(ErrorTable or None, message): the table for an instrument and method; for
+    ``auto`` a {method: ErrorTable} dict of every method the instrument has."""
+    if method == AUTO:
+        tables = {}
+        for m in load_instrument(instrument).supported_methods:
+            tables[m], reason = get_table(instrument, m)
+            if tables[m] is None:
+                return None, f"auto needs every method's table: {reason}"
+        return tables, ""
     try:
         d = _table_dir()
         return _load_table(instrument, method, str(d) if d else "", _use_packaged()), ""
@@ -197,13 +213,15 @@ def missing_table_message(instrument: str, method: str, reason: str) -> str:
 def night_plan(targets_key: str, _targets, night: str, site: str, instrument: str,
                method: str, budget_cm_s: float, time_limit_s: float, step_min: float,
                baselines: tuple, table_key: str, _table, now: str | None = None,
-               observed: tuple = ()):
+               observed: tuple = (), transparency: float = 1.0, sky_sb: float | None = None):
     """skyaware_sched.nightly.plan_night, cached on its inputs (``now``: re-plan from this
-    UTC ISO time; ``observed``: ((name, visits), ...) already done tonight)."""
+    UTC ISO time; ``observed``: ((name, visits), ...) already done tonight; the measured
+    transparency and sky)."""
     return plan_night(_targets, night, site=site, instrument=instrument, method=method,
                       budget=budget_cm_s * u.cm / u.s, time_limit_s=time_limit_s, seed=0,
                       step=step_min * u.min, baselines=baselines, table=_table, now=now,
-                      observed=dict(observed) or None)
+                      observed=dict(observed) or None,
+                      conditions=Conditions(transparency=transparency, sky_sb=sky_sb))
 
 
 @st.cache_resource(show_spinner=False, max_entries=24)
@@ -220,7 +238,16 @@ def night_start_times(night: str, site: str, step_min: float) -> list[str]:
 
 
 def table_key(table) -> str:
+    if isinstance(table, dict):   # auto: every method's table
+        return "|".join(f"{m}={table_key(t)}" for m, t in sorted(table.items()))
     return "" if table is None else f"{table.source}:{table.metadata.get('checksum', '')}"
+
+
+def shown_table(table):
+    """The table a single-table view shows: for ``auto`` (a dict) the uncorrected one."""
+    if isinstance(table, dict):
+        return table.get("none", next(iter(table.values())))
+    return table
 
 
 def plan_for(inp: Inputs, targets, targets_key, table, *, now: str | None = None,
@@ -229,7 +256,8 @@ def plan_for(inp: Inputs, targets, targets_key, table, *, now: str | None = None
     return night_plan(targets_key, targets, inp.night.isoformat(), inp.site, inp.instrument,
                       inp.method, float(inp.budget_cm_s), float(inp.time_limit_s),
                       float(inp.step_min), baselines, table_key(table), table, now=now,
-                      observed=tuple(observed))
+                      observed=tuple(observed), transparency=float(inp.transparency),
+                      sky_sb=inp.sky_sb)
 
 
 # ----------------------------------------------------------------------------- sidebar
@@ -293,7 +321,14 @@ def sidebar() -> tuple[str, Inputs]:
                                if s == "auto" else s)
     site = inst.site if site_choice == "auto" else site_choice
     methods = list(inst.supported_methods)
-    method = sb.selectbox("Correction method", methods, key=f"method_{instrument}")
+    if len(methods) > 1:
+        methods = [AUTO] + methods
+    method = sb.selectbox("Correction method", methods, key=f"method_{instrument}",
+                          help="auto: per exposure the method that keeps the contamination "
+                               "error under budget with the least random error (none when "
+                               "a correction would only add noise); the queue says which "
+                               "and why. The audit uses the pipeline's method (none unless "
+                               "the file says).")
     budget = sb.number_input("Contamination budget per exposure (cm/s)", min_value=0.1,
                              max_value=10000.0, value=10.0, step=1.0, key="budget_cm_s")
     # defaults only for a fresh session (a value set through st.session_state wins)
@@ -318,8 +353,18 @@ def sidebar() -> tuple[str, Inputs]:
         step = st.selectbox("Slot step (min)", [1.0, 2.0, 5.0], index=0, key="step_min")
         astro = st.checkbox("Also run the astroplan baseline (slower)", value=False,
                             key="astroplan_baseline")
+    with sb.expander("Measured conditions"):
+        transparency = st.slider("Transparency (star flux fraction)", 0.1, 1.0, 1.0, 0.05,
+                                 key="transparency",
+                                 help="Below 1, slots with the Moon or twilight up need a "
+                                      "measured sky: clouds scatter that light into the "
+                                      "fibre")
+        measured = st.checkbox("Measured sky brightness", value=False, key="sky_measured")
+        sky = st.number_input("Total V sky (mag/arcsec^2)", min_value=10.0, max_value=30.0,
+                              value=20.0, step=0.1, key="sky_sb", disabled=not measured)
     return page, Inputs(targets_key=st.session_state.get("_targets_key") or "",
                         targets_label=label, instrument=instrument, site=site, method=method,
                         night=night, semester=semester, budget_cm_s=float(budget),
                         time_limit_s=float(time_limit), step_min=float(step),
-                        astroplan_baseline=bool(astro))
+                        astroplan_baseline=bool(astro), transparency=float(transparency),
+                        sky_sb=float(sky) if measured else None)

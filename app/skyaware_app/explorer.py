@@ -20,7 +20,7 @@ from skyaware_sched.velocity import dv_by_source
 
 from . import charts
 from .common import Inputs, current_targets, get_table, missing_table_message, plan_for, \
-    show_input_error, table_key
+    show_input_error, shown_table, table_key
 
 #: evening-to-morning sampling of each night for the semester view (local hours after 18:00)
 SEMESTER_HOURS = np.arange(0, 14)
@@ -119,15 +119,16 @@ def render(inp: Inputs):
                                                table_key(table), table)
             _semester(inp, nights, fc)
 
+    single = shown_table(table)   # auto: the uncorrected table for the single-table views
     with tab_dv:
         nights, dv = semester_dv(key, name, target, start, end, inp.site)
-        band = danger_band(table, inp.instrument) if table is not None else None
+        band = danger_band(single, inp.instrument) if single is not None else None
         _dv_chart(nights, dv, band, rv_known=bool(np.isfinite(rv)))
 
     with tab_table:
-        if table is not None:
-            _error_vs_dv(inp, table, vmag, float(targets.exptime_s[i]),
-                         danger_band(table, inp.instrument))
+        if single is not None:
+            _error_vs_dv(inp, single, vmag, float(targets.exptime_s[i]),
+                         danger_band(single, inp.instrument))
 
 
 def _tonight(inp: Inputs, plan, name: str):

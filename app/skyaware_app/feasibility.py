@@ -17,7 +17,8 @@ from skyaware_sched.outputs import csv_text
 
 from .common import Inputs, current_targets, get_table, show_input_error, table_key
 
-SUMMARY_COLUMNS = ("target", "vmag", "verdict", "best_method", "nights_observable",
+SUMMARY_COLUMNS = ("target", "vmag", "verdict", "best_method", "auto_methods",
+                   "nights_observable",
                    "hours_observable", "nights_under_budget", "hours_under_budget",
                    "best_month", "worst_month", "danger_windows", "min_sky_minus_v",
                    "reasons")
@@ -25,10 +26,13 @@ SUMMARY_COLUMNS = ("target", "vmag", "verdict", "best_method", "nights_observabl
 
 @st.cache_resource(show_spinner=False, max_entries=8)
 def run_feasibility(targets_key: str, _targets, site: str, instrument: str, start, end,
-                    budget_cm_s: float, step_min: float, tables_id: tuple, _tables: dict):
+                    budget_cm_s: float, step_min: float, tables_id: tuple, _tables: dict,
+                    methods: tuple = ()):
+    """assess_feasibility with these tables (``methods``: which to assess, ``auto``
+    included; empty: the tables' methods)."""
     return assess_feasibility(_targets, site, instrument=instrument, start=start, end=end,
                               budget=budget_cm_s * u.cm / u.s, step=step_min * u.min,
-                              tables=_tables)
+                              tables=_tables, methods=list(methods) or None)
 
 
 @st.cache_data(show_spinner=False, max_entries=32)
@@ -55,14 +59,20 @@ def render(inp: Inputs):
     start, end = inp.semester
     step = st.selectbox("Slot step (min)", [10.0, 20.0, 30.0, 60.0], index=2,
                         key="feasibility_step")
+    supported = load_instrument(inp.instrument).supported_methods
+    # auto (per exposure the method under budget with the least random error) beside the
+    # single methods, wherever the instrument has several and every table is here
+    methods = tuple(tables) + (("auto",) if len(tables) > 1 and
+                               set(tables) == set(supported) else ())
     st.caption(f"{len(targets)} targets, nights {start} to {end} at {inp.site}, "
-               f"{inp.instrument}, methods {', '.join(tables)}, budget {inp.budget_cm_s:g} "
-               f"cm/s per exposure.")
+               f"{inp.instrument}, methods {', '.join(methods)}, budget "
+               f"{inp.budget_cm_s:g} cm/s per exposure.")
     tid = tuple(sorted((m, table_key(t)) for m, t in tables.items()))
     try:
         with st.spinner("Forecasting every night of the semester..."):
             result = run_feasibility(key, targets, inp.site, inp.instrument, start, end,
-                                     float(inp.budget_cm_s), float(step), tid, tables)
+                                     float(inp.budget_cm_s), float(step), tid, tables,
+                                     methods)
     except InputError as exc:
         show_input_error(exc, what="feasibility inputs")
         return

@@ -16,20 +16,24 @@ from .common import Inputs, current_targets, get_table, missing_table_message, n
 QUEUE_COLUMNS = {"target": "target", "start_utc": "start UTC", "end_utc": "end UTC",
                  "exptime_s": "exp (s)", "altitude_deg": "alt (deg)", "airmass": "airmass",
                  "moon_sep_deg": "Moon sep (deg)", "sky_solar_sb": "solar sky (mag/\"2)",
-                 "dv_kms": "dv (km/s)", "bias_cm_s": "bias (cm/s)",
-                 "sigma_cm_s": "sigma (cm/s)", "total_cm_s": "|bias|+sigma (cm/s)",
-                 "floor_cm_s": "photon floor (cm/s)", "priority": "priority"}
+                 "dv_kms": "dv (km/s)", "method": "method", "method_reason": "why",
+                 "bias_cm_s": "bias (cm/s)", "sigma_cm_s": "sigma (cm/s)",
+                 "total_cm_s": "|bias|+sigma (cm/s)",
+                 "correction_noise_cm_s": "correction noise (cm/s)",
+                 "floor_cm_s": "photon floor (cm/s)", "random_cm_s": "random error (cm/s)",
+                 "priority": "priority"}
 
 
 def queue_frame(ex: pd.DataFrame) -> pd.DataFrame:
     """The exposure table for display: times to the minute, velocities in cm/s."""
     df = ex.copy()
-    for key in ("bias", "sigma", "total", "floor"):
+    for key in ("bias", "sigma", "total", "correction_noise", "floor", "random"):
         df[f"{key}_cm_s"] = df[f"{key}_ms"] * 100.0
     for key in ("start_utc", "end_utc"):
         df[key] = df[key].astype(str).str.slice(0, 16).str.replace("T", " ")
     digits = {"altitude_deg": 1, "airmass": 3, "moon_sep_deg": 1, "sky_solar_sb": 2,
-              "dv_kms": 2, "bias_cm_s": 4, "sigma_cm_s": 4, "total_cm_s": 4, "floor_cm_s": 2}
+              "dv_kms": 2, "bias_cm_s": 4, "sigma_cm_s": 4, "total_cm_s": 4,
+              "correction_noise_cm_s": 3, "floor_cm_s": 2, "random_cm_s": 2}
     df = df.round(digits)
     df["bias_cm_s"] = df["bias_cm_s"] + 0.0  # no "-0"
     return df[list(QUEUE_COLUMNS)].rename(columns=QUEUE_COLUMNS)
@@ -94,6 +98,15 @@ def _render_plan(inp: Inputs, plan):
     c[2].metric("Science time (h)", f"{cp['science_h']:.2f}")
     worst = float(np.nanmax(ex["total_ms"])) * 100 if len(ex) else 0.0
     c[3].metric("Worst exposure (cm/s)", f"{worst:.3g}")
+    needs = np.asarray(plan.forecast.needs_measured_sky) & np.asarray(plan.forecast.observable)
+    if needs.any():
+        st.warning(f"**Needs a measured sky**: {int(needs.sum())} of "
+                   f"{int(plan.forecast.observable.sum())} observable (target, slot) pairs "
+                   f"have the Moon or twilight up under a transparency of "
+                   f"{inp.transparency:g}. Clouds scatter that light into the fibre, which the "
+                   "clear-sky model does not know, so they are not scheduled. Enter the "
+                   "measured sky brightness (sidebar, Measured conditions).",
+                   icon=":material/cloud:")
 
     if len(ex):
         st.altair_chart(charts.timeline(ex, inp.budget_cm_s), width="stretch")

@@ -148,7 +148,7 @@ def fig7_corrected(grids):
         _panel(ax[0, j], g.contamination_ms.max(-1), f"{m}: |bias| + sigma (the budget's)",
                vmin=1e-4)
         _panel(ax[1, j], g.correction_noise_ms.max(-1),
-               f"{m}: correction noise (beside the floor)", vmin=1e-4)
+               f"{m}: correction noise (beside the floor)", vmin=1e-6)
     for m in METHODS[1:]:
         g = grids[m]
         w = g.contamination_ms.max(-1)
@@ -166,45 +166,50 @@ def fig7_corrected(grids):
 
 
 def fig_error_vs_sky():
-    """Contamination error (worst over dv) and random RV error against the sky, per method,
-    at V = 8, 10, 12: where each correction starts to pay."""
+    """Contamination error (worst over dv) against the sky per method at V = 8, 10, 12
+    (top) and what each correction costs in random error (bottom): where each starts to
+    pay (shaded: under budget with it, over budget without)."""
     sky = np.arange(14.0, 24.001, 0.25)
     dv = np.arange(-12.0, 12.001, 0.25)
     vm = [8.0, 10.0, 12.0]
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.6), sharey=True)
-    colours = dict(zip(METHODS, ("k", "C0", "C1", "C2")))
+    fig, ax = plt.subplots(2, 3, figsize=(15, 7.6), sharex=True,
+                           gridspec_kw={"height_ratios": [2.2, 1]})
+    style = {"none": ("k", "-", 1.8), "ccf_subtraction": ("C0", "-", 1.8),
+             "model_subtraction": ("C1", "-", 3.0), "broadband": ("C2", "--", 1.5)}
+    grids = {m: simulate_grid("neid-hr", m, vm, sky, dv) for m in METHODS}
+    none_cont = grids["none"].contamination_ms.max(-1)
+    none_rand = grids["none"].random_ms.max(-1)
     for m in METHODS:
-        g = simulate_grid("neid-hr", m, vm, sky, dv)
-        cont = g.contamination_ms.max(-1)
-        rand = g.random_ms.max(-1)
+        c, ls, lw = style[m]
+        cont = grids[m].contamination_ms.max(-1)
+        rand = grids[m].random_ms.max(-1)
         for i, v in enumerate(vm):
-            ax[i].semilogy(sky, cont[i], "-", color=colours[m], label=f"{m}: |bias| + sigma")
-            ax[i].semilogy(sky, rand[i], ":", color=colours[m], lw=1,
-                           label=f"{m}: random error")
+            ax[0, i].semilogy(sky, cont[i], ls, color=c, lw=lw, label=m)
+            ax[1, i].plot(sky, rand[i] / grids[m].floor_ms[i, 0, 0], ls, color=c, lw=lw,
+                          label=m)
             if m == "none":
                 continue
-            ref = none_cont[i]
-            pays = sky[cont[i] < ref]
-            under = sky[(cont[i] <= 0.1) & (ref > 0.1)]
-            print(f"error vs sky, V={v:g}, {m}: lower contamination error than none for sky "
-                  f"<= {pays.max() if pays.size else float('nan'):.2f}; under 10 cm/s where "
-                  f"none is not: sky {under.min() if under.size else float('nan'):.2f}-"
-                  f"{under.max() if under.size else float('nan'):.2f}; random error "
-                  f"{rand[i].min():.3f}-{rand[i].max():.3f} m/s (none "
-                  f"{none_rand[i].min():.3f})")
-        if m == "none":
-            none_cont, none_rand = cont, rand
+            pays = (cont[i] <= 0.1) & (none_cont[i] > 0.1)
+            if pays.any():
+                ax[0, i].axvspan(sky[pays].min(), sky[pays].max(), color=c, alpha=0.07)
+            print(f"error vs sky, V={v:g}, {m}: under 10 cm/s where none is not: sky "
+                  f"{sky[pays].min() if pays.any() else float('nan'):.2f}-"
+                  f"{sky[pays].max() if pays.any() else float('nan'):.2f}; random error "
+                  f"{rand[i].min():.3f}-{rand[i].max():.3f} m/s (none {none_rand[i].min():.3f}"
+                  f"-{none_rand[i].max():.3f})")
     for i, v in enumerate(vm):
-        ax[i].axhline(0.1, color="0.5", ls="--", lw=0.8)
-        ax[i].text(23.9, 0.11, "10 cm/s budget", ha="right", fontsize=7, color="0.4")
-        ax[i].set_title(f"V = {v:g}", fontsize=10)
-        ax[i].set_xlabel("solar-type sky (V mag/arcsec$^2$)")
-        ax[i].set_xlim(sky[0], sky[-1])
-        ax[i].invert_xaxis()
-    ax[0].set_ylabel("per 20-min exposure, worst over |dv| <= 12 km/s (m/s)")
-    ax[0].legend(fontsize=7, ncol=1)
-    fig.suptitle("Contamination error (solid, the budget's) and random RV error (dotted) vs "
-                 "sky, NEID HR")
+        ax[0, i].axhline(0.1, color="0.5", ls=":", lw=1.0)
+        ax[0, i].text(23.8, 0.12, "10 cm/s budget", ha="left", fontsize=7, color="0.35")
+        ax[0, i].set_title(f"V = {v:g}", fontsize=10)
+        ax[1, i].set_xlabel("solar-type sky (V mag/arcsec$^2$), brighter to the right")
+        ax[1, i].set_xlim(sky[-1], sky[0])
+        ax[1, i].axhline(1.0, color="0.5", ls=":", lw=1.0)
+    ax[0, 0].set_ylabel("|bias| + sigma, worst over |dv| <= 12 km/s (m/s)")
+    ax[1, 0].set_ylabel("random error / floor")
+    ax[0, 0].legend(fontsize=8, loc="upper left")
+    fig.suptitle("Contamination error (the budget's) and random RV error against the sky, "
+                 "NEID HR, 20 min; shaded: a correction brings it under 10 cm/s where no "
+                 "correction does not", fontsize=10)
     fig.tight_layout()
     fig.savefig(OUT / "sim_error_vs_sky.png", dpi=110)
     plt.close(fig)

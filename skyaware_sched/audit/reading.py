@@ -14,6 +14,7 @@ import astropy.units as u
 import pandas as pd
 
 from ..errors import InputError
+from ..forecast import AUTO
 from ..instruments import load_instrument
 from ..outputs import iso_utc
 from ..readers import MISSING_CELLS, is_number, parse_number, read_table_file
@@ -439,6 +440,11 @@ def _row_setup(cols: _EpochColumns, i: int, r: int, default_inst, method, site) 
     inst = load_instrument(inst_id)
     meth = cols.cell("method", i)
     meth = meth if meth.lower() not in MISSING_CELLS else (method or "none")
+    if meth == AUTO:
+        raise InputError("the audit needs the correction the pipeline applied to these RVs "
+                         "('auto' chooses one for planning): give none, "
+                         f"{', '.join(m for m in inst.supported_methods if m != 'none')}",
+                         file=file, row=r, field=label("method"))
     if meth not in inst.supported_methods:
         raise InputError(f"instrument {inst_id} does not support method {meth!r} "
                          f"(supported: {', '.join(inst.supported_methods)})", file=file,

@@ -21,8 +21,11 @@ def register(sub):
                    help="local date on which the night begins, YYYY-MM-DD")
     p.add_argument("--budget", type=float, default=0.10,
                    help="contamination budget per exposure, m/s (default 0.10)")
-    p.add_argument("--method", default="none",
-                   help="correction method: none, ccf_subtraction, model_subtraction, broadband")
+    p.add_argument("--method", default=None,
+                   help="correction method: auto (default where the instrument has more than "
+                        "one: per exposure the one that keeps the contamination under budget "
+                        "with the least random error), none, ccf_subtraction, "
+                        "model_subtraction, broadband")
     p.add_argument("--time-limit", type=float, default=30.0, help="CP-SAT time limit, s")
     p.add_argument("--seed", type=int, default=0, help="CP-SAT random seed")
     p.add_argument("--workers", type=int, default=2, help="CP-SAT workers")
@@ -39,7 +42,11 @@ def register(sub):
                         "skipped above 100 targets) or none (default greedy)")
     p.add_argument("--no-baselines", action="store_true", help="same as --baselines none")
     p.add_argument("--seeing", type=float, default=None, help="measured seeing, arcsec")
-    p.add_argument("--transparency", type=float, default=1.0, help="measured transparency 0-1")
+    p.add_argument("--transparency", type=float, default=1.0,
+                   help="measured transparency 0-1 (below 1, slots with the Moon or twilight "
+                        "up need a measured sky: --sky)")
+    p.add_argument("--sky", type=float, default=None,
+                   help="measured total sky brightness, V mag/arcsec^2 (replaces the model's)")
     p.add_argument("--now", default=None, help="re-plan from this UTC time on")
     p.add_argument("--observed", default=None,
                    help="targets already observed tonight: NAME[:VISITS],NAME...")
@@ -100,7 +107,8 @@ def run(args):
         parse_time(args.now, field="--now")  # a bad time: one line, before any work
     baselines = parse_baselines("none" if args.no_baselines else args.baselines)
     targets = demo_targets() if args.targets == "demo" else read_targets(args.targets)
-    conditions = Conditions(seeing_arcsec=args.seeing, transparency=args.transparency)
+    conditions = Conditions(seeing_arcsec=args.seeing, transparency=args.transparency,
+                            sky_sb=args.sky)
     plan = plan_night(targets, args.night, site=args.site, instrument=args.instrument,
                       method=args.method, budget=args.budget * u.m / u.s,
                       time_limit_s=args.time_limit, seed=args.seed, num_workers=args.workers,

@@ -6,7 +6,7 @@ import astropy.units as u
 import numpy as np
 
 from ..errors import InputError
-from ..forecast import night_grid, parse_night
+from ..forecast import AUTO, night_grid, parse_night
 from ..instruments import load_instrument
 from ..sites import load_site
 from ..tables import available_tables, load_table
@@ -35,7 +35,10 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
     step : slot step (Quantity, default 10 min)
     tables : {method: ErrorTable} to use instead of the packaged tables (tests, user tables);
         the methods are then its keys
-    methods : subset of the instrument's methods (default: all with a table)
+    methods : subset of the instrument's methods, ``"auto"`` included (default: all with a
+        table, and ``"auto"`` where there are several and no ``tables`` are given: per
+        exposure the method that keeps the contamination under budget with the least
+        random error; its per-target mix is reported)
     limits : :class:`~skyaware_sched.forecast.ObservingLimits`
     requested_nights : nights requested per target (default: the targets'
         ``semester_visits``, KPF-CC's ``n_inter_max``
@@ -49,9 +52,16 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
     inst = load_instrument(instrument)
     site = load_site(site if site is not None else inst.site)
     budget_ms = _check_inputs(targets, budget, chunk_size, workers, start, end)
+    want_auto = (AUTO in methods) if methods is not None else (
+        tables is None and len(inst.supported_methods) > 1)
+    if methods is not None:
+        methods = [m for m in methods if m != AUTO] or list(inst.supported_methods)
     tables, notes = _tables(inst, tables, methods)
     notes = list(getattr(targets, "notes", [])) + notes  # derived V, columns not interpreted
-    method_list = list(tables)
+    if want_auto and set(tables) != set(inst.supported_methods):
+        notes.append("auto needs every method's table: not assessed")
+        want_auto = False
+    method_list = list(tables) + [AUTO] * want_auto
     n_t = len(targets)
 
     grid = night_grid(start, end, site, step=step)
@@ -68,7 +78,8 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
     chunks = [order[i:i + int(chunk_size)] for i in range(0, n_t, int(chunk_size))]
     texp = np.asarray(targets.exptime_s, dtype=float)
     max_block_s = float(np.nanmax(np.where(np.isfinite(texp), texp, inst.exptime_s)))
-    args = (grid, lst_rad, phase_of_slot, site.id, inst.id, tables, budget_ms, limits,
+    chunk_tables = {**tables, AUTO: None} if want_auto else tables
+    args = (grid, lst_rad, phase_of_slot, site.id, inst.id, chunk_tables, budget_ms, limits,
             max_block_s)
 
     results = run_chunks(targets, chunks, keep_all, args, scheduler, int(workers), progress)
@@ -138,6 +149,7 @@ def _gather(results, chunks, keep_all, plotted, n_t: int, grid, method_list) -> 
     slot_obs = np.zeros((len(plotted), grid.n_slots), bool)
     plot_row = np.full(n_t, -1)
     plot_row[plotted] = np.arange(len(plotted))
+    auto_mix = {}
     evaluated = 0
     any_feasible = np.zeros(grid.n_slots, bool)
     any_observable = np.zeros(grid.n_slots, bool)
@@ -150,6 +162,8 @@ def _gather(results, chunks, keep_all, plotted, n_t: int, grid, method_list) -> 
         for m in method_list:
             feas_n[m][idx] = res["feasible_slots"][m]
             feas_p[m][idx] = res["feasible_phase"][m]
+        for m, counts in res.get("auto_method_slots", {}).items():
+            auto_mix.setdefault(m, np.zeros(n_t, np.int64))[idx] += counts
         kept = idx[keep_all[idx]]
         if len(kept):
             rows = plot_row[kept]
@@ -159,4 +173,4 @@ def _gather(results, chunks, keep_all, plotted, n_t: int, grid, method_list) -> 
     return SlotSums(observable_slots=obs_n, observable_phase=obs_p, feasible_slots=feas_n,
                     feasible_phase=feas_p, slot_total_ms=slot_tot, slot_observable=slot_obs,
                     any_feasible=any_feasible, any_observable=any_observable,
-                    evaluated=evaluated)
+                    evaluated=evaluated, auto_method_slots=auto_mix)

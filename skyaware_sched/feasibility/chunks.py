@@ -12,7 +12,7 @@ from __future__ import annotations
 import astropy.units as u
 import numpy as np
 
-from ..forecast import NightGrid, ObservingLimits, forecast_methods, reachable_slots, \
+from ..forecast import AUTO, NightGrid, ObservingLimits, forecast_methods, reachable_slots, \
     share_geometry
 from ..parallel import run_tasks
 from ..sites import load_site
@@ -26,6 +26,8 @@ def evaluate_chunk(targets, grid: NightGrid, lst_rad, phase_of_slot, site_id, in
     """Forecast one chunk of targets over all nights; per-night and per-phase sums.
 
     Returns a dict of arrays (n_chunk, ...) and, for ``keep_slots`` targets, the slot arrays.
+    ``tables`` may hold ``"auto"`` (None): its per-exposure choice is forecast with the
+    others, and ``auto_method_slots`` counts, per method, the slots under budget it used.
     """
     site = load_site(site_id)
     share_geometry(grid, site, max_block_s)  # once per process; every chunk takes a subset
@@ -40,15 +42,23 @@ def evaluate_chunk(targets, grid: NightGrid, lst_rad, phase_of_slot, site_id, in
     observable = np.zeros((n_c, n_slots), bool)
     feasible = {m: np.zeros((n_c, n_slots), bool) for m in tables}
     totals = {m: np.full((n_c, n_slots), np.nan, np.float32) for m in tables}
+    out["auto_method_slots"] = {}
     if len(index):
-        # every method in one pass; tables looked up only inside observable blocks
+        # every method in one pass (and auto's choice among them, if asked for); tables
+        # looked up only inside observable blocks
         fcs = forecast_methods(targets, segments, site, instrument=instrument, tables=tables,
                                 budget=budget_ms * u.m / u.s, limits=limits,
                                 sample_step_s=grid.step_s, only_observable=True)
-        for m, fc in fcs.items():
+        for m in tables:
+            fc = fcs[m]
             observable[:, index] = fc.observable
             feasible[m][:, index] = fc.feasible
             totals[m][:, index] = np.where(fc.observable, fc.total_ms, np.nan)
+        if AUTO in tables:
+            used = np.asarray(fcs[AUTO].method_used)
+            ok = np.asarray(fcs[AUTO].feasible)
+            out["auto_method_slots"] = {str(m): ((used == m) & ok).sum(axis=1).astype(np.int32)
+                                        for m in np.unique(used[ok])}
     starts = grid.offsets[:-1]
 
     def per_night(mask):

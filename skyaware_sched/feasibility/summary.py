@@ -3,7 +3,7 @@
 and reasons) and the program figures."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import date, datetime, time as dtime, timedelta
 
 import astropy.units as u
@@ -13,7 +13,7 @@ from astropy.time import Time
 
 from .. import velocity as vel
 from ..errors import InputError
-from ..forecast import NightGrid
+from ..forecast import AUTO, NightGrid
 from ..magnitudes import NO_MAGNITUDE_REASON
 from .phases import MOON_PHASE_THRESHOLDS, PHASES
 from .result import FeasibilityResult
@@ -40,6 +40,7 @@ class SlotSums:
     any_feasible: np.ndarray      # (n_slots,) a target under budget
     any_observable: np.ndarray    # (n_slots,) a target observable
     evaluated: int = 0            # target-slots evaluated
+    auto_method_slots: dict = field(default_factory=dict)  # method -> (n_t,) auto's choices
 
 
 @dataclass
@@ -63,6 +64,7 @@ class TargetFigures:
     danger: np.ndarray         # (n_t, n_nights)
     min_sky_minus_v: dict      # method -> (n_t,)
     vmag: np.ndarray           # (n_t,) NaN: no magnitude
+    auto_mix: list             # (n_t,) "none 80%, model_subtraction 20%": what auto used
 
 
 def summarise(targets, grid: NightGrid, methods: list, tables: dict, budget_ms: float, site,
@@ -117,9 +119,28 @@ def _target_figures(targets, grid, methods, tables, budget_ms, site, sums: SlotS
         dark_needed=np.clip(req_h - grey_bright, 0.0, dark_h),
         rv_known=np.asarray(targets.rv_known, bool),
         danger=danger_nights(targets, grid, site, band),
-        min_sky_minus_v={m: min_sky_minus_v(tables[m], targets.vmag, targets.exptime_s,
-                                            budget_ms) for m in methods},
-        vmag=np.asarray(targets.vmag, dtype=float))
+        min_sky_minus_v=_min_sky_minus_v(tables, methods, targets, budget_ms),
+        vmag=np.asarray(targets.vmag, dtype=float),
+        auto_mix=[auto_mix_text(sums.auto_method_slots, i) for i in range(n_t)])
+
+
+def _min_sky_minus_v(tables, methods, targets, budget_ms) -> dict:
+    """Per method the smallest sky - V meeting the budget; ``auto``: the least any of its
+    methods needs."""
+    out = {m: min_sky_minus_v(tables[m], targets.vmag, targets.exptime_s, budget_ms)
+           for m in methods if m != AUTO}
+    if AUTO in methods:
+        out[AUTO] = np.fmin.reduce(np.stack(list(out.values())), axis=0)
+    return out
+
+
+def auto_mix_text(auto_method_slots: dict, i: int) -> str:
+    """``"none 80%, model_subtraction 20%"``: the methods ``auto`` used in target i's slots
+    under budget ("" when none)."""
+    counts = {m: int(c[i]) for m, c in auto_method_slots.items() if c[i] > 0}
+    total = sum(counts.values())
+    return ", ".join(f"{m} {100 * c / total:.0f}%" for m, c in
+                     sorted(counts.items(), key=lambda kv: -kv[1])) if total else ""
 
 
 def danger_nights(targets, grid: NightGrid, site, band) -> np.ndarray:
@@ -225,6 +246,8 @@ def _observable_verdict(i: int, f: TargetFigures, methods: list) -> tuple[str, l
         verdict = "feasible"
         why.append(f"{hours_ub:.0f} h on {nights_ub} nights under budget "
                    f"({100 * frac:.0f}% of observable) with {best}")
+    if best == AUTO and f.auto_mix[i]:
+        why.append(f"auto uses {f.auto_mix[i]}")
     if verdict != "feasible" and hours_ub > 0:
         why.append(f"{100 * frac:.0f}% of observable hours under budget with {best}")
     if len(methods) > 1 and "none" in methods and best != "none":
@@ -280,6 +303,8 @@ def _target_table(targets, grid, methods, f: TargetFigures, sums: SlotSums, verd
     df["danger_nights"] = f.danger.sum(axis=1)
     df["danger_windows"] = [format_runs(night_runs(f.danger[i], grid.nights)) if f.rv_known[i]
                             else "unknown (no RV)" for i in range(len(targets))]
+    if AUTO in methods:
+        df["auto_methods"] = f.auto_mix
     df["hours_requested"] = np.round(f.req_h, 3)
     df["dark_hours_needed"] = np.round(f.dark_needed, 3)
     return df

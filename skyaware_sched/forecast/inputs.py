@@ -35,6 +35,9 @@ class Conditions:
     (mag/arcsec^2) that replaces the model's total (the solar-type components are scaled
     together to match it). Seeing and sky: a scalar, per target (n_targets,) or per
     (target, slot) (each slot's value holds over its block); see :mod:`skyaware_sched.forecast`.
+    With ``transparency`` below 1 and no ``sky_sb``, slots with moonlight or twilight are
+    flagged ``needs_measured_sky`` and never under budget (clouds scatter that light into
+    the fibre; docs/forecast.md).
     """
 
     seeing_arcsec: object = None
@@ -50,3 +53,8 @@ class Conditions:
         if not (0.0 < self.transparency <= 1.0):
             raise InputError(f"transparency must be in (0, 1], got {self.transparency}",
                              field="transparency")
+        if self.sky_sb is not None:
+            sky = np.asarray(self.sky_sb, dtype=float)
+            if not np.all((sky >= 10.0) & (sky <= 30.0)):
+                raise InputError(f"measured sky must be 10-30 V mag/arcsec^2, got "
+                                 f"{self.sky_sb}", field="sky")

@@ -1,5 +1,5 @@
-"""Contamination from the error tables: bias, sigma and floor of every (target, slot),
-the worst case over the star's RV uncertainty, integrated over the block.
+"""Contamination from the error tables: bias, sigma, correction noise and floor of every
+(target, slot), the worst case over the star's RV uncertainty, integrated over the block.
 
 The bias is linear in the contaminating flux at small flux ratios, so a block's bias is the
 time average of the instantaneous biases; photon variances are linear in the accumulated
@@ -54,7 +54,7 @@ def lookup_where(table, needed, vmag, sky_sb, dv_kms, exptime_s, nonsolar_sb=Non
     ns = None if nonsolar_sb is None else np.broadcast_to(nonsolar_sb, shape)[needed]
     res = table.lookup(*pick, nonsolar_sb=ns)
     full = {}
-    for key in ("bias_ms", "sigma_ms", "floor_ms", "flags"):
+    for key in ("bias_ms", "sigma_ms", "correction_noise_ms", "floor_ms", "flags"):
         arr = np.zeros(shape, dtype=np.asarray(getattr(res, key)).dtype)
         arr[needed] = getattr(res, key)
         full[key] = arr
@@ -67,42 +67,52 @@ class Looked:
 
     bias_ms: np.ndarray
     sigma_ms: np.ndarray
+    correction_noise_ms: np.ndarray
     floor_ms: np.ndarray
     flags: np.ndarray
 
 
 def worst_case_contamination(table, light: SolarLight, search: DvSearch, v_eff: np.ndarray,
                              exptime_s: np.ndarray, sg: SampleGrid, needed=None) -> dict:
-    """Block-integrated ``bias_ms``, ``sigma_ms``, ``total_ms`` = |bias| + sigma (the worst
-    over the RV offsets of ``search``), ``unsafe`` (any lookup outside the table's regime)
-    and ``floor_ms``, each (n_t, n_slots). ``v_eff`` (n_t, n_grid) effective V, ``exptime_s``
-    (n_t, n_grid); ``needed``: look up only there (None: everywhere)."""
+    """Block-integrated ``bias_ms``, ``sigma_ms``, ``total_ms`` = |bias| + sigma (the
+    contamination error; the worst over the RV offsets of ``search``), the
+    ``correction_noise_ms`` at that offset, ``unsafe`` (any lookup outside the table's
+    regime), ``floor_ms`` and ``random_ms`` = sqrt(floor^2 + correction_noise^2 + sigma^2)
+    (DESIGN.md), each (n_t, n_slots). ``v_eff`` (n_t, n_grid) effective V, ``exptime_s``
+    (n_t, n_grid); ``needed``: look up only there (None: everywhere). Variances are
+    averaged over the block (photon and read noise add up over the exposure)."""
     bias_free = negligible_bias(table)
     best = None
     for off, rows in search.offsets:
         off = np.where(np.isfinite(off), off, 0.0)
-        bias_g, var_g, unsafe_g, floor_g = _grid_contamination(
+        bias_g, var_g, corr_g, unsafe_g, floor_g = _grid_contamination(
             table, light, search, v_eff, exptime_s, off,
             rows if needed is None else (needed if rows is None else needed & rows),
             bias_free)
         bias = sg.mean(bias_g)
         sigma = np.sqrt(np.maximum(sg.mean(var_g), 0.0))
+        corr = np.sqrt(np.maximum(sg.mean(corr_g), 0.0))
         total = np.abs(bias) + sigma
         if best is None:
             best = {"bias_ms": bias, "sigma_ms": sigma, "total_ms": total,
+                    "correction_noise_ms": corr,
                     "unsafe": sg.mean(unsafe_g.astype(float)) > 0,
                     "floor_ms": np.sqrt(sg.mean(floor_g ** 2))}
             continue
         worse = total > best["total_ms"]
-        for key, val in (("bias_ms", bias), ("sigma_ms", sigma), ("total_ms", total)):
+        for key, val in (("bias_ms", bias), ("sigma_ms", sigma), ("total_ms", total),
+                         ("correction_noise_ms", corr)):
             best[key] = np.where(worse, val, best[key])
         best["unsafe"] |= sg.mean(unsafe_g.astype(float)) > 0
+    best["random_ms"] = np.sqrt(best["floor_ms"] ** 2 + best["correction_noise_ms"] ** 2
+                                + best["sigma_ms"] ** 2)
     return best
 
 
 def _grid_contamination(table, light: SolarLight, search: DvSearch, v_eff, exptime_s,
                         offset_kms, needed, bias_free: bool):
-    """Per-grid-point (bias, variance, unsafe, floor) for a star RV offset (km/s, (n_t, 1)),
+    """Per-grid-point (bias, sigma^2, correction_noise^2, unsafe, floor) for a star RV
+    offset (km/s, (n_t, 1)),
     computed where ``needed`` allows (zeros elsewhere). Each component's bias at its own dv
     (only where it is present: the Moon is up half the time, twilight only at the ends of
     the night); the variances from one lookup at the total solar sky, at the brightest
@@ -127,5 +137,6 @@ def _grid_contamination(table, light: SolarLight, search: DvSearch, v_eff, expti
     res = lookup_where(table, needed, v_eff, np.where(any_solar, light.solar_sb, ABSENT_SB),
                        dv_b, exptime_s, nonsolar_sb=light.nonsolar_sb)
     var = np.asarray(res.sigma_ms, float) ** 2
+    corr = np.asarray(res.correction_noise_ms, float) ** 2
     unsafe |= any_solar & ((res.flags & UNSAFE) > 0)
-    return bias, var, unsafe, np.asarray(res.floor_ms, float)
+    return bias, var, corr, unsafe, np.asarray(res.floor_ms, float)

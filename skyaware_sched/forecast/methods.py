@@ -12,7 +12,8 @@ from ..instruments import load_instrument
 from ..sites import load_site
 from ..sky.model import SkyModel
 from ..tables import load_table
-from .components import block_sky_arrays, dv_search, solar_light
+from .auto import AUTO, REASONS, REQUESTED, choose_methods, ordered, pick
+from .components import ABSENT_SB, block_sky_arrays, dv_search, solar_light
 from .geometry import time_geometry
 from .grid import SampleGrid, as_segments, exposure_blocks, on_grid
 from .inputs import Conditions, ObservingLimits
@@ -24,7 +25,12 @@ from .star import effective_vmag, star_losses, worst_case_vmag
 __all__ = ["forecast_exposures", "forecast_methods"]
 
 #: the arrays that NaN out where a slot is not observable (``only_observable``)
-CONTAMINATION_ARRAYS = ("bias_ms", "sigma_ms", "total_ms", "floor_ms", "visit_total_ms")
+CONTAMINATION_ARRAYS = ("bias_ms", "sigma_ms", "total_ms", "correction_noise_ms", "floor_ms",
+                        "random_ms", "visit_total_ms", "visit_random_ms")
+#: the arrays that depend on the correction method (``auto`` takes them from its choice)
+METHOD_ARRAYS = CONTAMINATION_ARRAYS + ("vmag_eff", "unsafe", "under_budget", "feasible")
+#: solar components that clouds scatter into the fibre (zodiacal light they only dim)
+CLOUD_SCATTERED = ("moon", "twilight")
 
 
 def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr",
@@ -42,16 +48,23 @@ def forecast_exposures(targets, starts, site=None, *, instrument: str = "neid-hr
     starts : Time (1-D uniform grid, UTC) of block starts, e.g. :func:`night_slots`; or a
         list of such grids (several nights, or single epochs), evaluated in one pass
     site : site id / path / Site; default the instrument's site
-    instrument, method : instrument id and correction method (an error table must exist)
+    instrument, method : instrument id and correction method (an error table must exist);
+        ``"auto"`` chooses per (target, start) among the instrument's methods
+        (:mod:`.auto`)
     budget : Quantity (velocity), contamination budget
     exptime_s : override of the per-target exposure times (s), scalar or (n_targets,)
     exposures_per_visit : int or (n_targets,) array
-    table : an ErrorTable to use instead of the packaged one (tests, user tables)
+    table : an ErrorTable to use instead of the packaged one (tests, user tables); with
+        ``method="auto"`` a {method: ErrorTable} dict (packaged tables for the others)
     sample_step_s : grid step (s) used to integrate a block that has no neighbours (a
         single-start segment); a uniform grid integrates on its own step
     """
+    if method == AUTO and isinstance(table, dict):
+        tables = {**table, AUTO: None}
+    else:
+        tables = {method: table}
     return forecast_methods(targets, starts, site, instrument=instrument,
-                            tables={method: table}, budget=budget, exptime_s=exptime_s,
+                            tables=tables, budget=budget, exptime_s=exptime_s,
                             exposures_per_visit=exposures_per_visit, limits=limits,
                             conditions=conditions, catalogue_zero_point=catalogue_zero_point,
                             budget_applies_to=budget_applies_to,
@@ -65,13 +78,23 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
                      only_observable: bool = False) -> dict:
     """:func:`forecast_exposures` for several correction methods in one pass.
 
-    ``tables`` maps each method to its ErrorTable (None: the packaged one). Geometry, sky,
-    velocities and observability are computed once and only the table lookups run per
-    method (what a semester of several methods needs). ``only_observable``: look the tables
-    up only on the grid points inside the blocks of observable slots, and report NaN
-    contamination (and not under budget) elsewhere. Returns {method: Forecast}.
+    ``tables`` maps each method to its ErrorTable (None: the packaged one); the key
+    ``"auto"`` (value None) adds the instrument's every method and their per-exposure
+    choice (:mod:`.auto`). Geometry, sky, velocities and observability are computed once
+    and only the table lookups run per method (what a semester of several methods needs).
+    ``only_observable``: look the tables up only on the grid points inside the blocks of
+    observable slots, and report NaN contamination (and not under budget) elsewhere.
+    Returns {method: Forecast}.
     """
     inst = load_instrument(instrument)
+    tables = dict(tables)
+    want_auto = AUTO in tables
+    if want_auto:
+        if tables.pop(AUTO) is not None:
+            raise InputError("method 'auto' takes the packaged tables of every method; pass "
+                             "the tables per method instead", field="method")
+        for method in inst.supported_methods:
+            tables.setdefault(method, None)
     for method in tables:
         if method not in inst.supported_methods:
             raise InputError(f"instrument {inst.id} does not support method {method!r} "
@@ -85,9 +108,9 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
     segments = as_segments(starts)
     blocks = exposure_blocks(targets, inst.exptime_s, exptime_s, exposures_per_visit)
     if len(targets) == 0 or sum(len(seg) for seg in segments) == 0:
-        return empty_forecasts(targets, segments, tables, instrument=inst.id,
-                               site_id=site.id, budget_ms=budget_ms, blocks=blocks,
-                               sample_step_s=sample_step_s)
+        return empty_forecasts(targets, segments, list(tables) + [AUTO] * want_auto,
+                               instrument=inst.id, site_id=site.id, budget_ms=budget_ms,
+                               blocks=blocks, sample_step_s=sample_step_s)
 
     # once on the grid, whatever the method
     n_t = len(targets)
@@ -99,12 +122,14 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
     search = dv_search(targets, geometry, light.names, catalogue_zero_point, sg.n_grid)
     seeing = on_grid(conditions.seeing_arcsec if conditions.seeing_arcsec is not None
                      else site.seeing_arcsec, sg, n_t)
-    losses = star_losses(inst.id, seeing, np.array(sky.airmass, dtype=float))
+    losses = star_losses(seeing, np.array(sky.airmass, dtype=float))
     blockgeo = block_observability(sky, sunmoon, sg, limits, site.min_altitude_deg,
                                    targets)
     observable = blockgeo.observable
     needed = points_needed(sg, observable) if only_observable else None
     common = {**blockgeo.arrays, **block_sky_arrays(light, search, sg)}
+    common["needs_measured_sky"] = needs_measured_sky(common, light.names, conditions,
+                                                      observable.shape)
     exptime_grid = np.broadcast_to(blocks.exptime_s[:, None], (n_t, sg.n_grid))
     per_time = {
         "sun_alt_deg": sg.at_start(np.asarray(sunmoon.sun_alt_deg, dtype=float)),
@@ -123,8 +148,11 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
         arrays["vmag_eff"] = sg.at_mid(v_eff)
         arrays.update(best)
         arrays.update(_verdicts(best, blocks.exposures_per_visit, budget_ms,
-                                budget_applies_to, observable, only_observable))
+                                budget_applies_to, observable, only_observable,
+                                common["needs_measured_sky"]))
         arrays["up"] = blockgeo.up
+        arrays["method_used"] = np.full(observable.shape, method)
+        arrays["method_reason"] = np.full(observable.shape, REQUESTED)
         if only_observable:
             for key in CONTAMINATION_ARRAYS:
                 arrays[key] = np.where(observable, arrays[key], np.nan)
@@ -134,7 +162,48 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
         forecast.starts = sg.starts
         forecast.arrays = arrays
         forecast.per_time = {k: v.copy() for k, v in per_time.items()}
+    if want_auto:
+        out[AUTO] = _auto(out, ordered(inst.supported_methods), common)
     return out
+
+
+def needs_measured_sky(common: dict, names, conditions: Conditions, shape) -> np.ndarray:
+    """(n_t, n_slots) True where the transparency is below 1, no sky was measured and
+    moonlight or twilight reaches the block: clouds scatter that light into the fibre, so
+    the clear-sky model underestimates the sky and the contamination is not known (no
+    cloud-scattering model is used; docs/forecast.md). Such slots are never under budget."""
+    if conditions.transparency >= 1.0 or conditions.sky_sb is not None:
+        return np.zeros(shape, bool)
+    out = np.zeros(shape, bool)
+    for c in CLOUD_SCATTERED:
+        if c in names:
+            out |= common[f"sky_{c}_sb"] < ABSENT_SB
+    return out
+
+
+def _auto(forecasts: dict, methods: list, common: dict) -> Forecast:
+    """The ``auto`` Forecast: per (target, slot) the arrays of the method :mod:`.auto`
+    chooses, its name and the reason."""
+    fcs = [forecasts[m] for m in methods]
+    methods, choice, reason = choose_methods(
+        {m: f.under_budget for m, f in zip(methods, fcs)},
+        {m: f.random_ms for m, f in zip(methods, fcs)},
+        {m: f.total_ms for m, f in zip(methods, fcs)},
+        {m: f.unsafe for m, f in zip(methods, fcs)})
+    first = fcs[0]
+    arrays = dict(first.arrays)
+    for key in METHOD_ARRAYS:
+        arrays[key] = pick({m: forecasts[m].arrays[key] for m in methods}, methods, choice)
+    arrays["method_used"] = np.asarray(methods)[choice]
+    reason = np.where(common["needs_measured_sky"], REASONS["needs_sky"], reason)
+    arrays["method_reason"] = np.where(first.observable, reason, REASONS["unobservable"])
+    forecast = Forecast(targets=first.targets, starts=first.starts,
+                        instrument=first.instrument, method=AUTO, site_id=first.site_id,
+                        budget_ms=first.budget_ms, exptime_s=first.exptime_s,
+                        exposures_per_visit=first.exposures_per_visit, block_s=first.block_s)
+    forecast.arrays = arrays
+    forecast.per_time = {k: v.copy() for k, v in first.per_time.items()}
+    return forecast
 
 
 def _budget_ms(budget, budget_applies_to: str) -> float:
@@ -149,17 +218,18 @@ def _budget_ms(budget, budget_applies_to: str) -> float:
 
 
 def _verdicts(best: dict, exposures_per_visit, budget_ms: float, budget_applies_to: str,
-              observable, only_observable: bool) -> dict:
-    """The visit's error and the verdicts, in the Forecast's order: ``visit_total_ms`` =
+              observable, only_observable: bool, needs_sky) -> dict:
+    """The visit's errors and the verdicts, in the Forecast's order: ``visit_total_ms`` =
     |bias| + sigma / sqrt(n_exp) (the bias does not average down, sigma does),
-    ``observable``, ``under_budget`` (per exposure or per visit, as ``budget_applies_to``
-    says; never where unsafe or non-finite; with ``only_observable`` only where
-    observable) and ``feasible``."""
+    ``visit_random_ms`` = random / sqrt(n_exp), ``observable``, ``under_budget`` (per
+    exposure or per visit, as ``budget_applies_to`` says; never where unsafe, non-finite or
+    needing a measured sky; with ``only_observable`` only where observable) and
+    ``feasible``."""
     n_exp = np.sqrt(exposures_per_visit)[:, None]
     visit_total = np.abs(best["bias_ms"]) + best["sigma_ms"] / n_exp
     judged = best["total_ms"] if budget_applies_to == "exposure" else visit_total
-    under = (judged <= budget_ms) & ~best["unsafe"] & np.isfinite(judged)
+    under = (judged <= budget_ms) & ~best["unsafe"] & np.isfinite(judged) & ~needs_sky
     if only_observable:
         under &= observable
-    return {"visit_total_ms": visit_total, "observable": observable, "under_budget": under,
-            "feasible": observable & under}
+    return {"visit_total_ms": visit_total, "visit_random_ms": best["random_ms"] / n_exp,
+            "observable": observable, "under_budget": under, "feasible": observable & under}

@@ -10,15 +10,18 @@ from astropy.time import Time
 from ..outputs import iso_utc
 from .grid import SampleGrid
 
-__all__ = ["Forecast", "FLOAT_ARRAYS", "BOOL_ARRAYS", "PER_TIME_ARRAYS", "new_forecast",
-           "empty_forecasts"]
+__all__ = ["Forecast", "FLOAT_ARRAYS", "BOOL_ARRAYS", "STR_ARRAYS", "PER_TIME_ARRAYS",
+           "new_forecast", "empty_forecasts"]
 
 #: the arrays every Forecast carries (an empty forecast has them too)
 FLOAT_ARRAYS = ("altitude_deg", "altitude_end_deg", "airmass", "azimuth_deg", "moon_sep_deg",
                  "vmag_eff", "sky_total_sb", "sky_solar_sb", "sky_moon_sb", "sky_twilight_sb",
                  "sky_zodiacal_sb", "dv_moon_kms", "dv_twilight_kms", "dv_zodiacal_kms",
-                 "dv_kms", "bias_ms", "sigma_ms", "total_ms", "floor_ms", "visit_total_ms")
-BOOL_ARRAYS = ("unsafe", "observable", "under_budget", "feasible", "up")
+                 "dv_kms", "bias_ms", "sigma_ms", "total_ms", "correction_noise_ms", "floor_ms",
+                 "random_ms", "visit_total_ms", "visit_random_ms")
+BOOL_ARRAYS = ("unsafe", "observable", "under_budget", "feasible", "up", "needs_measured_sky")
+#: the correction method each exposure uses and why (``auto`` chooses per exposure)
+STR_ARRAYS = ("method_used", "method_reason")
 PER_TIME_ARRAYS = ("sun_alt_deg", "moon_alt_deg", "moon_illumination")
 
 
@@ -27,7 +30,9 @@ class Forecast:
     """Forecast arrays, each shaped (n_targets, n_slots) unless stated.
 
     ``starts`` (Time, n_slots) are the block start times; ``block_s`` (n_targets,) the block
-    duration (exposure time x exposures per visit). Use :meth:`frame` for a tidy table.
+    duration (exposure time x exposures per visit). ``method`` is what was asked for
+    (``"auto"`` included); the arrays ``method_used`` and ``method_reason`` say which correction
+    each exposure uses and why. Use :meth:`frame` for a tidy table.
     """
 
     targets: object
@@ -91,6 +96,8 @@ def empty_forecasts(targets, segments: list, methods, *, instrument: str, site_i
             forecast.starts = SampleGrid(segments, np.array([60.0]), sample_step_s).starts
         forecast.arrays = {k: np.full((n_t, n_slots), np.nan) for k in FLOAT_ARRAYS}
         forecast.arrays.update({k: np.zeros((n_t, n_slots), bool) for k in BOOL_ARRAYS})
+        forecast.arrays["method_used"] = np.full((n_t, n_slots), method)
+        forecast.arrays["method_reason"] = np.full((n_t, n_slots), "")
         forecast.per_time = {k: np.full(n_slots, np.nan) for k in PER_TIME_ARRAYS}
     return out
 

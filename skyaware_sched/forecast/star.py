@@ -1,7 +1,15 @@
 """The star's effective V: its catalogue V made fainter by the extinction and fibre-injection
 losses of the slot's airmass and seeing relative to a table's reference conditions, and by
 the transparency (DESIGN.md: losses apply to the star only; a sky brightness is already
-measured at the ground)."""
+measured at the ground).
+
+The losses are the ones the CCF sees: each table carries ``star_conditions``, offsets
+measured by the simulator through the CCF on an (airmass, seeing) grid
+(:mod:`skyaware_sched.simulate.conditions`, docs/tables.md), which weigh the chromatic
+extinction and seeing as the CCF weighs the orders (NEID HR: 0.24 mag/airmass where the
+broadband k_V is 0.15). A table without them (test tables) falls back to the broadband
+conversion, k_V and the fibre injection at 5500 A.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -13,7 +21,10 @@ from ..instruments import load_instrument
 from ..simulate import photometry as phot
 
 __all__ = ["injection", "injection_array", "reference_conditions", "StarLosses",
-           "star_losses", "effective_vmag", "worst_case_vmag"]
+           "star_losses", "effective_vmag", "condition_offset_mag", "worst_case_vmag"]
+
+#: beyond this airmass nothing is observable; the seeing is not scaled further
+MAX_SEEING_AIRMASS = 3.0
 
 
 @lru_cache(maxsize=64)
@@ -45,21 +56,41 @@ def reference_conditions(table, instrument) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class StarLosses:
-    """The star's airmass (clipped to 1-40) and fibre injection on the grid, (n_t, n_grid)."""
+    """The star's airmass (clipped to 1-40) and seeing FWHM at that airmass (arcsec at
+    5500 A) on the grid, (n_t, n_grid)."""
 
     airmass: np.ndarray
-    injection: np.ndarray
+    seeing_arcsec: np.ndarray
 
 
-def star_losses(instrument_id: str, zenith_seeing_arcsec: np.ndarray,
-                airmass: np.ndarray) -> StarLosses:
-    """Airmass and injection for a zenith seeing (arcsec, V) at each grid point's airmass."""
+def star_losses(zenith_seeing_arcsec: np.ndarray, airmass: np.ndarray) -> StarLosses:
+    """Airmass and seeing for a zenith seeing (arcsec, V) at each grid point's airmass: the
+    seeing FWHM grows as airmass^0.6 (up to :data:`MAX_SEEING_AIRMASS`)."""
     airmass_c = np.clip(airmass, 1.0, 40.0)
-    # seeing FWHM grows as airmass^0.6; beyond airmass 3 nothing is observable, so the
-    # injection there is not needed (clipping keeps the injection grid small)
-    seeing = zenith_seeing_arcsec * np.minimum(airmass_c, 3.0) ** 0.6
-    inj = injection_array(instrument_id, seeing.ravel()).reshape(seeing.shape)
-    return StarLosses(airmass=airmass_c, injection=inj)
+    seeing = zenith_seeing_arcsec * np.minimum(airmass_c, MAX_SEEING_AIRMASS) ** 0.6
+    return StarLosses(airmass=airmass_c, seeing_arcsec=np.asarray(seeing, dtype=float))
+
+
+def condition_offset_mag(losses: StarLosses, table, instrument, extinction_v: float):
+    """V_eff - V from airmass and seeing (no transparency), (n_t, n_grid).
+
+    With the table's ``star_conditions``: the measured CCF offsets; if the site's k_V differs
+    from the one they were measured with, the difference (grey at V, the aerosol part)
+    is added as (k_V - k_V,table) (X - X_ref). Without: the broadband conversion
+    k_V (X - X_ref) - 2.5 log10(injection / injection_ref) at 5500 A."""
+    cond = getattr(table, "star_conditions", None)
+    if cond is not None:
+        offset = cond.offset_mag(losses.airmass, losses.seeing_arcsec)
+        k_table = cond.extinction_v
+        if k_table is not None and extinction_v != k_table:
+            offset = offset + (extinction_v - float(k_table)) * (
+                losses.airmass - float(cond.reference["airmass"]))
+        return offset
+    airmass_ref, seeing_ref = reference_conditions(table, instrument)
+    inj_ref = injection(instrument.id, round(seeing_ref * airmass_ref ** 0.6, 2))
+    inj = injection_array(instrument.id, losses.seeing_arcsec.ravel()).reshape(
+        losses.seeing_arcsec.shape)
+    return extinction_v * (losses.airmass - airmass_ref) - 2.5 * np.log10(inj / inj_ref)
 
 
 def worst_case_vmag(targets) -> np.ndarray:
@@ -74,9 +105,8 @@ def worst_case_vmag(targets) -> np.ndarray:
 def effective_vmag(vmag, losses: StarLosses, table, instrument, extinction_v: float,
                    transparency: float) -> np.ndarray:
     """Effective V (n_t, n_grid) of stars of catalogue ``vmag`` (n_t,) for ``table``:
-    V + k_V (X - X_ref) - 2.5 log10(injection / injection_ref) - 2.5 log10(transparency)."""
-    airmass_ref, seeing_ref = reference_conditions(table, instrument)
-    inj_ref = injection(instrument.id, round(seeing_ref * airmass_ref ** 0.6, 2))
+    V + delta_vmag(airmass, seeing) - 2.5 log10(transparency) (:func:`condition_offset_mag`;
+    clouds are grey)."""
     vmag = np.asarray(vmag, dtype=float)[:, None]
-    return (vmag + extinction_v * (losses.airmass - airmass_ref)
-            - 2.5 * np.log10(losses.injection / inj_ref) - 2.5 * np.log10(transparency))
+    return (vmag + condition_offset_mag(losses, table, instrument, extinction_v)
+            - 2.5 * np.log10(transparency))
