@@ -103,10 +103,12 @@ def main(argv=None):
     ours = table.lookup(V, S, D)
     ref_bias, ref_sigma, _, ref_corr = scipy_lookup(table, rgis, V, S, D)
     scale = np.nanmax(np.abs(ref_bias))
-    rel_b = np.nanmax(np.abs(ours.bias_ms - ref_bias)) / scale
+    rel_b = np.nanmax(np.abs(ours.bias_ms - ref_bias)) / (scale if scale > 0 else 1.0)
     rel_s = np.nanmedian(np.abs(ours.sigma_ms / ref_sigma - 1))
+    has_corr = bool(np.any(ref_corr > 0))
     with np.errstate(invalid="ignore", divide="ignore"):
-        rel_c = np.nanmedian(np.abs(ours.correction_noise_ms / ref_corr - 1))
+        rel_c = np.nanmedian(np.abs(ours.correction_noise_ms / ref_corr - 1)) if has_corr \
+            else 0.0
     shape = "x".join(str(s) for s in table.shape)
     print(f"table: {label}, grid {shape}, fields {list(table.fields)}")
     print(f"query: {n} random points (V 0-16, sky 14-24, dv -60..60 km/s)")
@@ -121,11 +123,12 @@ def main(argv=None):
     print(f"speed-up over scipy   : {t_scipy / t_ours:6.1f} x (wall), "
           f"{c_scipy / c_ours:6.1f} x (cpu)")
     print(f"bias vs scipy (same trilinear scheme): max difference {rel_b:.1e} of the largest "
-          f"bias (float32 vs float64)")
+          f"bias (float32 vs float64)" if scale > 0 else
+          f"bias vs scipy: max difference {rel_b:.1e} m/s (a bias-free table)")
     print(f"sigma vs scipy: median relative difference {rel_s:.1e} (scipy interpolates the "
           f"stored variance fields trilinearly, the table in log across V and sky)")
-    print(f"correction noise vs scipy: median relative difference {rel_c:.1e} (nan: the "
-          f"table has none)")
+    print("correction noise vs scipy: " + (f"median relative difference {rel_c:.1e}"
+                                           if has_corr else "none in this table (0 in both)"))
 
 
 if __name__ == "__main__":

@@ -33,37 +33,35 @@ from .lookup import table_filename
 #: F_star and F = 10**(-0.4 mag); p (``rho_power``) is measured per table at the grid's
 #: small-rho edge (default below if it cannot be). In the file the law is written as
 #: star_flux_power = star_power - p, sky_flux_power = p.
+def _variance_law(name: str, part: str, star_power: float, rho_power: float, doc: str):
+    """A variance field's law: photon noise ~ 1 / (F_star t), read noise ~ 1 / (F_star t)^2,
+    so its exposure-time exponent is its star-flux one; stored as a square root."""
+    return dict(name=name, unit="(m/s)^2", part=part, star_power=star_power,
+                rho_power=rho_power, exptime_power=star_power,
+                interpolation="sqrt_dv_log_vmag_sky", doc=doc)
+
+
 FIELD_LAWS = {
     "bias_ms": dict(name="bias_norm", unit="m/s", part="bias", star_power=0.0, rho_power=1.0,
                     exptime_power=0.0, interpolation="linear",
                     doc="signed bias / rho**p: linear in the flux ratio rho uncorrected "
                         "(FACTS 2)"),
-    "var_sky_photon_ms2": dict(name="var_sky_photon_norm", unit="(m/s)^2", part="sigma",
-                               star_power=-1.0, rho_power=1.0, exptime_power=-1.0,
-                               interpolation="sqrt_dv_log_vmag_sky",
-                               doc="sqrt(solar-sky photon variance (science fibre, sky fibre, "
-                                   "bundle) / (rho**p / F_star))"),
-    "var_read_ms2": dict(name="var_read_norm", unit="(m/s)^2", part="sigma", star_power=-2.0,
-                         rho_power=2.0, exptime_power=-2.0,
-                         interpolation="sqrt_dv_log_vmag_sky",
-                         doc="sqrt(science-fibre read-noise variance seen through the changed "
-                             "fit (paired) / (rho**p / F_star^2))"),
-    "var_star_ms2": dict(name="var_star_norm", unit="(m/s)^2", part="sigma", star_power=-1.0,
-                         rho_power=2.0, exptime_power=-1.0,
-                         interpolation="sqrt_dv_log_vmag_sky",
-                         doc="sqrt(star-photon variance seen through the changed fit (paired) "
-                             "/ (rho**p / F_star))"),
-    "var_correction_read_ms2": dict(
-        name="var_correction_read_norm", unit="(m/s)^2", part="correction_noise",
-        star_power=-2.0, rho_power=0.0, exptime_power=-2.0,
-        interpolation="sqrt_dv_log_vmag_sky",
-        doc="sqrt(sky-fibre / bundle read-noise variance the correction adds / "
-            "(rho**p / F_star^2))"),
-    "var_correction_star_ms2": dict(
-        name="var_correction_star_norm", unit="(m/s)^2", part="correction_noise",
-        star_power=-1.0, rho_power=0.0, exptime_power=-1.0,
-        interpolation="sqrt_dv_log_vmag_sky",
-        doc="sqrt(variance of the star photons leaked into the sky fibre / (rho**p / F_star))"),
+    "var_sky_photon_ms2": _variance_law(
+        "var_sky_photon_norm", "sigma", -1.0, 1.0,
+        "sqrt(solar-sky photon variance (science fibre, sky fibre, bundle) / (rho**p / F_star))"),
+    "var_read_ms2": _variance_law(
+        "var_read_norm", "sigma", -2.0, 2.0,
+        "sqrt(science-fibre read-noise variance seen through the changed fit (paired) / "
+        "(rho**p / F_star^2))"),
+    "var_star_ms2": _variance_law(
+        "var_star_norm", "sigma", -1.0, 2.0,
+        "sqrt(star-photon variance seen through the changed fit (paired) / (rho**p / F_star))"),
+    "var_correction_read_ms2": _variance_law(
+        "var_correction_read_norm", "correction_noise", -2.0, 0.0,
+        "sqrt(sky-fibre / bundle read-noise variance the correction adds / (rho**p / F_star^2))"),
+    "var_correction_star_ms2": _variance_law(
+        "var_correction_star_norm", "correction_noise", -1.0, 0.0,
+        "sqrt(variance of the star photons leaked into the sky fibre / (rho**p / F_star))"),
 }
 #: which stored quantities make sigma and which the correction noise (DESIGN.md)
 SIGMA_KEYS = ("var_sky_photon_ms2", "var_read_ms2", "var_star_ms2")
