@@ -23,6 +23,11 @@ from skyaware_sched.simulate.api import get_setup
 from skyaware_sched.simulate.engines import fast_grid, montecarlo_cell, montecarlo_stats
 
 ALL_METHODS = ("none", "ccf_subtraction", "model_subtraction", "broadband")
+#: below this (m/s) Monte Carlo measures the Gaussian fits' own scatter (their convergence,
+#: differences of ~1e-8 m/s between two fits of nearly the same CCF), not the correction
+#: noise (the bundle's where the model's CCF hardly moves the fit: dv = 0, |dv| >= 20
+#: km/s), so it is not compared there
+MC_RESOLUTION_MS = 1e-7
 
 # (V, sky mag/arcsec^2, dv km/s): the paper grid's corners (faint star + bright sky = the
 # worst case, bright star + dark sky), the worst separation, the ancillary lobes, dv = 0
@@ -84,13 +89,15 @@ def main():
             chi2[m] += z ** 2
             chi2_sigma[m] += z_s ** 2
             fc = f.correction_noise_ms.item()
-            if fc > 0:   # none: exactly 0 in both engines
+            if fc >= MC_RESOLUTION_MS:   # none: exactly 0 in both engines
                 z_c = (mc["correction_noise_ms"] - fc) / mc["correction_noise_se_ms"]
                 chi2_corr[m] += z_c ** 2
                 n_corr[m] += 1
                 corr = f"{fc:9.5f} {mc['correction_noise_ms'] / fc:8.4f}"
-            else:
+            elif fc == 0:
                 corr = f"{fc:9.5f} {'(0 = ' + format(mc['correction_noise_ms'], 'g') + ')':>8}"
+            else:
+                corr = f"{fc:9.2g} {'(< res)':>8}"
             print(f"{v:5.1f} {s:5.1f} {d:6.1f} {m:<18} {f.bias_ms.item():11.5f} "
                   f"{mc['bias_ms']:11.5f} {z:6.2f} {f.sigma_ms.item():9.5f} {ratio:8.4f} "
                   f"{corr} {1 / np.sqrt(2 * (mc['n'] - 1)):5.3f}")
@@ -104,7 +111,8 @@ def main():
                 f"{chi2_sigma[m] / n:4.2f} (p = {stats.chi2.sf(chi2_sigma[m], n):.3f})")
         k = n_corr[m]
         line += (f"   correction noise {chi2_corr[m]:6.1f} / {k} = {chi2_corr[m] / k:4.2f} "
-                 f"(p = {stats.chi2.sf(chi2_corr[m], k):.3f})" if k else
+                 f"(p = {stats.chi2.sf(chi2_corr[m], k):.3f}; {n - k} cells below "
+                 f"{MC_RESOLUTION_MS:g} m/s left out)" if k else
                  "   correction noise: 0 in both engines")
         print(line)
     per_cell_mc = t_mc / n

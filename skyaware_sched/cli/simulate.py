@@ -41,7 +41,8 @@ def parse_dv(text: str):
 
 def register(sub):
     p = sub.add_parser("simulate", help="simulate solar-contamination RV errors vs dv",
-                       description="Bias, sigma, floor and the paper's full error "
+                       description="Bias, sigma (what the sky adds), correction noise (what "
+                       "the correction adds whatever the sky), floor and the paper's full error "
                        "(Roy et al. 2020) for one star magnitude and sky brightness.")
     p.add_argument("--instrument", default="neid-hr", help="instrument id or TOML file")
     p.add_argument("--vmag", type=float, required=True, help="star V magnitude")
@@ -103,10 +104,14 @@ def run(args):
           f"star={star.get('sptype', 'G2')} mask={res.metadata['ccf']['mask'].split('/')[-1]}")
     if star.get("note"):
         print(f"note: {star['note']}")
-    print(f"{'dv km/s':>8} {'bias m/s':>10} {'sigma m/s':>10} {'floor m/s':>10} {'full m/s':>10}")
+    print(f"{'dv km/s':>8} {'bias m/s':>10} {'sigma m/s':>10} {'corr m/s':>10} "
+          f"{'floor m/s':>10} {'random m/s':>10} {'full m/s':>10}")
     for i in range(res.dv_kms.size):
         print(f"{res.dv_kms[i]:8.2f} {res.bias_ms[i]:10.4f} {res.sigma_ms[i]:10.4f} "
-              f"{res.floor_ms[i]:10.4f} {res.full_ms[i]:10.4f}")
+              f"{res.correction_noise_ms[i]:10.4f} {res.floor_ms[i]:10.4f} "
+              f"{res.random_ms[i]:10.4f} {res.full_ms[i]:10.4f}")
+    print("sigma: what the sky adds (in the budget); corr: the correction's own noise "
+          "(beside the floor); random = sqrt(floor^2 + corr^2 + sigma^2)")
     print(f"worst: dv={w['dv_kms']:g} km/s bias={w['bias_ms']:.4f} m/s "
           f"|bias|+sigma={w['total_ms']:.4f} m/s")
     return 0
