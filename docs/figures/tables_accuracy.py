@@ -5,8 +5,8 @@
 Queries every table half-way between its nodes (V and sky +0.25 mag on the 0.5-mag grid,
 dv between dv nodes) and compares with ``simulate_grid`` at the same points (same engine and
 reference conditions). Errors: bias and sigma errors relative to the worst case over dv of
-|bias| + sigma at that (V, sky); sigma and the correction noise relative to themselves;
-floor. By regime of sky - V (mag);
+|bias| + sigma at that (V, sky); sigma relative to itself; the correction noise relative
+to its worst case over dv; floor. By regime of sky - V (mag);
 points with the sky brighter than the star are not simulated.
 The numbers quoted in docs/tables.md come from this script.
 """
@@ -48,8 +48,12 @@ def check(table, regimes=((2.0, np.inf), (0.0, 2.0))):
     es = np.abs(r.sigma_ms / sigma - 1)
     esw = np.abs(r.sigma_ms - sigma) / worst
     ef = np.abs(r.floor_ms / floor - 1)
+    # the correction noise relative to its largest value over dv at that (V, sky): it
+    # passes through 0 where the subtracted model's CCF stops moving the fit (dv = 0 and
+    # the bias's other zeros), a kink between dv nodes that linear interpolation rounds off
+    corr_worst = np.nanmax(corr, axis=2, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ec = np.where(corr > 0, np.abs(r.correction_noise_ms / corr - 1), 0.0)
+        ec = np.where(corr_worst > 0, np.abs(r.correction_noise_ms - corr) / corr_worst, 0.0)
     contrast = (Sq[None, :] - Vq[:, None])[..., None] * np.ones_like(eb)
     out = {}
     for lo, hi in regimes:
@@ -76,7 +80,7 @@ def main(argv=None):
             print(f"{args.instrument}/{m:<18} sky-V in [{lo:g}, {hi:g}) mag: max error of "
                   f"bias {eb * 100:.3f}% and sigma {esw * 100:.3f}% of the worst case; "
                   f"sigma {es * 100:.3f}% of itself; correction noise {ec * 100:.3f}% of "
-                  f"itself; floor {ef * 100:.4f}% ({n} points)")
+                  f"its worst case over dv; floor {ef * 100:.4f}% ({n} points)")
 
 
 if __name__ == "__main__":

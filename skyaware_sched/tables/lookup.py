@@ -156,8 +156,13 @@ class LookupResult:
     floor_ms: np.ndarray
     flags: np.ndarray
     correction_noise_ms: np.ndarray
-    random_ms: np.ndarray
     variance_ms2: dict = field(default_factory=dict)
+
+    @property
+    def random_ms(self) -> np.ndarray:
+        """sqrt(floor^2 + correction_noise^2 + sigma^2), float32 (computed on use)."""
+        f, c, s = self.floor_ms, self.correction_noise_ms, self.sigma_ms
+        return np.sqrt(f * f + c * c + s * s)
 
     def __getitem__(self, key):
         return getattr(self, key)
@@ -242,6 +247,7 @@ class ErrorTable:
             self._laws.append((k, name, np.float32(f["star_flux_power"]),
                                np.float32(f["sky_flux_power"]), float(f["exptime_power"]),
                                _LOG_POWER[mode], f["part"]))
+        self._has_correction = any(law[6] == "correction_noise" for law in self._laws)
 
     # -- lookup ---------------------------------------------------------------------------
     def lookup(self, vmag, sky_sb, dv_kms, exptime_s=None, *, nonsolar_sb=None) -> LookupResult:
@@ -277,8 +283,7 @@ class ErrorTable:
             raise InputError("exposure time must be > 0 s", field="exptime_s")
         n = V.size
         out = {k: np.empty(n, dtype=np.float32) for k in ("bias_ms", "sigma_ms", "total_ms",
-                                                          "correction_noise_ms", "floor_ms",
-                                                          "random_ms")}
+                                                          "correction_noise_ms", "floor_ms")}
         var_out = {name[:-5] + "_ms2": np.empty(n, dtype=np.float32)
                    for name in self._kernel_names if name != "bias_norm"}
         flags = np.empty(n, dtype=np.uint8)
@@ -318,7 +323,8 @@ class ErrorTable:
         x = np.exp2(_LOG2_10_04 * V)  # 1 / F_star, for the floor
         rt = None if T is None else np.float32(self.exptime_s) / T   # t0 / t
         var_part = {"sigma": np.zeros(V.size, dtype=np.float32),
-                    "correction_noise": np.zeros(V.size, dtype=np.float32)}
+                    "correction_noise": (np.zeros(V.size, dtype=np.float32)
+                                         if self._has_correction else None)}
         for k, name, p_star, p_sky, p_t, is_log, part in self._laws:
             # physical = stored * F_star**p_star * F_sky**p_sky * (t/t0)**p_t, F = 10**(-0.4 m)
             arg = (p_star * V + p_sky * S) * (-_LOG2_10_04)
@@ -339,7 +345,10 @@ class ErrorTable:
             var_out[name[:-5] + "_ms2"][...] = val
             var_part[part] += val
         np.sqrt(var_part["sigma"], out=out["sigma_ms"])
-        np.sqrt(var_part["correction_noise"], out=out["correction_noise_ms"])
+        if self._has_correction:
+            np.sqrt(var_part["correction_noise"], out=out["correction_noise_ms"])
+        else:
+            out["correction_noise_ms"].fill(0.0)
         np.add(np.abs(out["bias_ms"]), out["sigma_ms"], out=out["total_ms"])
 
         # floor: model sqrt(a/F + b/F^2) (F = star flux) times the tabulated correction
@@ -351,11 +360,6 @@ class ErrorTable:
         c = self._floor_corr
         corr = c[iv] + tv * (c[iv + 1] - c[iv])
         np.multiply(np.sqrt(a + b), corr, out=out["floor_ms"])
-        random = out["random_ms"]
-        np.multiply(out["floor_ms"], out["floor_ms"], out=random)
-        random += var_part["sigma"]
-        random += var_part["correction_noise"]
-        np.sqrt(random, out=random)
 
         # flags
         ax_v, ax_s = self._axes[0], self._axes[1]
