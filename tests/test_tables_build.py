@@ -24,20 +24,35 @@ TOL_SIGMA_REL = 0.01
 
 
 def small_config(vmag=(7.0, 8.0, 9.0), sky=(18.0, 19.0, 20.0), inner=8.0, step=0.25,
-                 outer=12.0, outer_step=1.0, engine="fast"):
+                 outer=12.0, outer_step=1.0, engine="fast", star_conditions=False):
+    """A small build; the star-condition offsets (tested on the shipped tables,
+    test_sim_conditions.py) are measured only where asked (6 s a build)."""
     cfg = BuildConfig({"grid": {"vmag": [vmag[0], vmag[-1], vmag[1] - vmag[0]],
                                 "sky_sb": [sky[0], sky[-1], sky[1] - sky[0]],
                                 "dv_kms": {"inner_halfwidth": inner, "inner_step": step,
                                            "outer_max": outer, "outer_step": outer_step}},
                        "simulation": {"engine": engine, "realizations": 50, "seed": 7,
-                                      "dv_chunk": 8}})
+                                      "dv_chunk": 8, "star_conditions": star_conditions}})
     return cfg
 
 
 @pytest.fixture(scope="module")
 def small_table():
-    arrays, meta = build_table(INSTRUMENT, "none", small_config(), max_workers=1)
+    arrays, meta = build_table(INSTRUMENT, "none", small_config(star_conditions=True),
+                               max_workers=1)
     return ErrorTable(arrays, meta)
+
+
+def test_builder_records_the_star_and_its_conditions(small_table):
+    """The table's star (type, mask) and the effective-V offsets measured through the CCF
+    (docs/tables.md): zero at the reference conditions, k_ccf above the broadband k_V."""
+    meta = small_table.metadata
+    assert meta["star"]["spectral_type"] == "G2V" and "G2" in meta["star"]["ccf_mask"]
+    cond = small_table.star_conditions
+    assert cond.offset_mag(1.0, meta["simulator"]["seeing_arcsec"]) == pytest.approx(0.0,
+                                                                                     abs=1e-6)
+    assert cond.extinction_v < cond.k_ccf < 2 * cond.extinction_v
+    assert set(meta["definitions"]) >= {"bias", "sigma", "correction_noise", "floor"}
 
 
 def test_chunk_seeds_come_from_indices():

@@ -320,6 +320,9 @@ class BuildConfig:
         self.dv_chunk = int(sim.get("dv_chunk", 16))
         if self.dv_chunk < 1:
             raise InputError("dv_chunk must be >= 1", field="simulation.dv_chunk")
+        # measure the star's effective-V offsets under real conditions (table metadata
+        # star_conditions; without them the forecast uses the broadband conversion)
+        self.star_conditions = bool(sim.get("star_conditions", True))
         sel = data.get("tables", {})
         self.instruments = list(sel.get("instruments", []))
         self.methods = list(sel.get("methods", []))
@@ -335,7 +338,9 @@ class BuildConfig:
         return {"vmag": self.vmag.tolist(), "sky_sb": self.sky_sb.tolist(),
                 "dv_kms": self.dv_kms.tolist(), "engine": self.engine,
                 "realizations": self.realizations, "seed": self.seed,
-                "dv_chunk": self.dv_chunk, "source": self.source}
+                "dv_chunk": self.dv_chunk, "source": self.source,
+                # recorded only when switched off (the default tables carry the offsets)
+                **({} if self.star_conditions else {"star_conditions": False})}
 
 
 def chunk_seed(seed: int, i_chunk: int) -> int:
@@ -363,7 +368,7 @@ def _simulate_chunk(task: dict) -> dict:
     so the methods of one chunk share them and no two chunks repeat them.
     """
     out = {"i_chunk": task["i_chunk"], "methods": {}}
-    if task["i_chunk"] == 0:
+    if task["i_chunk"] == 0 and task["star_conditions"]:
         # once per instrument, on the worker's cached set-up (the same star and pipeline)
         out["star_conditions"] = condition_offsets(get_setup(task["instrument"]))
     V, S, D = (np.asarray(task[k], dtype=np.float64) for k in ("vmag", "sky_sb", "dv_kms"))
@@ -423,12 +428,13 @@ def build_instrument(instrument: str, config: BuildConfig, *, methods=None, sche
     tasks = [{"instrument": inst.id, "methods": methods, "vmag": config.vmag.tolist(),
               "sky_sb": config.sky_sb.tolist(), "dv_kms": dv[i:i + n].tolist(),
               "i_chunk": i // n, "engine": config.engine,
-              "realizations": config.realizations, "seed": config.seed}
+              "realizations": config.realizations, "seed": config.seed,
+              "star_conditions": config.star_conditions}
              for i in range(0, dv.size, n)]
     chunks = run_tasks(_simulate_chunk, tasks, scheduler=scheduler,
                        workers=min(max_workers or os.cpu_count() or 1, len(tasks)))
     chunks.sort(key=lambda c: c["i_chunk"])
-    conditions = chunks[0]["star_conditions"]
+    conditions = chunks[0].get("star_conditions")
     out = {}
     for method in methods:
         parts = [c["methods"][method] for c in chunks]
@@ -451,8 +457,8 @@ def build_instrument(instrument: str, config: BuildConfig, *, methods=None, sche
                             "build_config": config.as_dict(),
                             "simulator_errors": len(failed),
                             "star": star_block(sim_meta),
-                            "star_conditions": conditions,
-                            "definitions": DEFINITIONS})
+                            "definitions": DEFINITIONS,
+                            **({"star_conditions": conditions} if conditions else {})})
     return out
 
 
