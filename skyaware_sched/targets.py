@@ -504,7 +504,7 @@ def _epoch(value: str, file, row, field) -> float:
     text = str(value).strip()
     if text.lower() in MISSING_CELLS:
         return DEFAULT_EPOCH_JYEAR
-    m = re.match(r"^[Jj]?\s*(\d+(\.\d*)?)", text)
+    m = re.match(r"^[Jj]?\s*(\d+(\.\d*)?)(\s.*)?$", text)  # '1e300' is not year 1
     if not m:
         raise InputError(f"cannot read epoch {text!r}; expected a Julian year such as "
                          "2016.0 or J2016.0, or a JD", file=file, row=row, field=field)

@@ -105,3 +105,72 @@ def test_the_library_bounds_what_the_api_and_the_app_can_ask(tmp_path):
     with pytest.raises(InputError, match="simulation cells"):
         simulate_grid("neid-hr", "none", np.linspace(6, 12, 200), np.linspace(16, 22, 200),
                       np.linspace(-30, 30, 200))
+
+
+EPOCHS = {"epochs.csv": "target,time,exptime_s,rv_ms\ntau Cet,2027-03-15T06:00,600,1.0\n"
+                        "tau Cet,2027-03-32T06:00,600,1.0\n",
+          "late.csv": "target,jd,exptime_s,rv_ms\ntau Cet,1e20,600,1.0\n",
+          "allocation.csv": "date,part\n2027-03-01,full\n03/02/2027,full\n",
+          "pieces.csv": "start_utc,end_utc\n2027-03-01T03:00,2027-03-01T99:00\n",
+          "targets.csv": "name,ra,dec,vmag,rv_kms,epoch\nS1,10:00:00,20,6,1,1e300\n"}
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["queue", "--night", "9999-12-31"], "field '--night': 9999-12-31 is outside the years"),
+    (["queue", "--night", "0001-01-01"], "outside the years 1900-2200"),
+    (["queue", "--night", "tomorrow"], "field '--night': cannot read 'tomorrow'"),
+    (["queue", "--night", "2027-03-20", "--now", "JD1e20"], "'--now': 'JD1e20' is outside"),
+    (["queue", "--night", "2027-03-20", "--now", "JDnan"], "cannot read 'JDnan' as a time"),
+    (["sky", "--site", "kpno", "--time", "0001-01-01T00:00", "--ra", "1", "--dec", "1"],
+     "outside the years"),
+    (["sky", "--site", "kpno", "--time", "JD1", "--ra", "1", "--dec", "1"], "outside the years"),
+    (["velocity", "--time", "JD1e12"], "outside the years"),
+    (["velocity", "--time", "2027-03-15T06:00+99:00"], "as a time"),
+    (["velocity", "--time", "2027-03-15T06:00", "--targets", "{targets}"],
+     "row 1, field 'epoch': cannot read epoch '1e300'"),
+    (["feasibility", "--targets", "demo", "--start", "9999-12-30", "--end", "9999-12-31"],
+     "field '--start': 9999-12-30 is outside"),
+    (["feasibility", "--targets", "demo", "--start", "2027-03-01", "--end", "2027/04/01"],
+     "field '--end': cannot read"),
+    (["semester", "--targets", "demo", "--start", "2027-03-01", "--end", "2027-02-31"],
+     "field '--end': cannot read '2027-02-31'"),
+    (["semester", "--targets", "demo", "--start", "2027-03-01", "--end", "2027-03-02",
+      "--allocation", "{allocation}"], "allocation.csv, row 2, field 'date': cannot read"),
+    (["semester", "--targets", "demo", "--start", "2027-03-01", "--end", "2027-03-02",
+      "--allocation", "{pieces}"], "pieces.csv, row 1, field 'end_utc': cannot read"),
+    (["audit", "--instrument", "neid-hr", "--epochs", "{epochs}"], "epochs.csv, row 2, field 'time': cannot read"),
+    (["audit", "--instrument", "neid-hr", "--epochs", "{late}"], "late.csv, row 1, field 'jd'"),
+])
+def test_time_errors_are_one_line_in_every_command(tmp_path, capsys, argv, words):
+    """Dates and times: astropy's list of formats, OverflowError and ERFA's 'unacceptable
+    date' used to escape (issue 14); now one line naming the option or file, row, column."""
+    for name, text in EPOCHS.items():
+        (tmp_path / name).write_text(text)
+    argv = [a.format(**{n[:-4]: tmp_path / n for n in EPOCHS}) for a in argv]
+    out = tmp_path / "out"
+    outputs = ["--out", str(out)] if argv[0] not in ("sky", "velocity") else []
+    assert main(argv + outputs) == 2
+    err = [line for line in capsys.readouterr().err.strip().splitlines()
+           if ": warning: " not in line]
+    assert len(err) == 1 and words in err[0], err
+    assert "Traceback" not in err[0] and "did not match any of the formats" not in err[0]
+    assert not out.exists()
+
+
+def test_the_library_refuses_dates_outside_the_supported_years():
+    from datetime import date
+
+    from astropy.time import Time
+
+    from skyaware_sched.forecast import night_window, parse_night
+    from skyaware_sched.times import parse_time
+
+    assert parse_night("1900-01-01") == date(1900, 1, 1)
+    assert parse_night(date(2200, 12, 31)) == date(2200, 12, 31)
+    assert parse_time("2200-12-31T23:59").jd < 2524958.5
+    for bad in (date(1899, 12, 31), date(2201, 1, 1), "9999-12-31"):
+        with pytest.raises(InputError, match="outside the years 1900-2200"):
+            night_window(bad, "kpno")
+    for bad in (Time(1e12, format="jd"), "JD1", 1.0e20, "1899-12-31T23:59"):
+        with pytest.raises(InputError, match="outside the years 1900-2200"):
+            parse_time(bad, field="t")

@@ -43,6 +43,7 @@ def run(args):
     import astropy.units as u
 
     from ..feasibility import assess_feasibility, write_report
+    from ..forecast import parse_night
     from ..outputs import atomic_output_dir, check_output_dir
     from ..targets import demo_targets, read_targets
     from ..notes import collect_warnings
@@ -52,6 +53,7 @@ def run(args):
                          "--nights-per-target": limits.NIGHTS_PER_TARGET,
                          "--chunk-size": limits.CHUNK_SIZE, "--max-plots": limits.PLOTS,
                          "--workers": limits.WORKERS})
+    parse_night(args.start, "--start"), parse_night(args.end, "--end")  # before any work
     targets = demo_targets() if args.targets == "demo" else read_targets(args.targets)
     methods = None
     if args.methods:

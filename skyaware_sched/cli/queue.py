@@ -89,7 +89,7 @@ def run(args):
     import astropy.units as u
 
     from .. import limits
-    from ..forecast import Conditions
+    from ..forecast import Conditions, parse_night
     from ..limits import check_options
     from ..nightly import plan_night, summary_text, write_outputs
     from ..notes import collect_warnings
@@ -103,8 +103,9 @@ def run(args):
                          "--workers": limits.WORKERS,
                          "--deterministic-time": limits.DETERMINISTIC_TIME,
                          "--acquisition": limits.ACQUISITION_S})
+    parse_night(args.night, "--night")  # a bad date or time: one line, before any work
     if args.now is not None:
-        parse_time(args.now, field="--now")  # a bad time: one line, before any work
+        parse_time(args.now, field="--now")
     baselines = parse_baselines("none" if args.no_baselines else args.baselines)
     targets = demo_targets() if args.targets == "demo" else read_targets(args.targets)
     conditions = Conditions(seeing_arcsec=args.seeing, transparency=args.transparency,

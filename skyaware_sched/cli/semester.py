@@ -50,6 +50,7 @@ def register(sub):
 
 def run(args):
     # imported on use, not at module level: register() stays cheap (--help)
+    from ..forecast import parse_night
     from ..notes import collect_warnings
     from ..outputs import check_output_dir
     from ..semester import plan_semester, write_outputs
@@ -60,6 +61,7 @@ def run(args):
                          "--time-limit": limits.DETERMINISTIC_TIME, "--seed": limits.SEED,
                          "--weather-runs": limits.WEATHER_RUNS, "--workers": limits.WORKERS,
                          "--acquisition": limits.ACQUISITION_S})
+    parse_night(args.start, "--start"), parse_night(args.end, "--end")  # before any work
     targets = demo_targets() if args.targets == "demo" else read_targets(args.targets)
     with collect_warnings() as notes:
         result = plan_semester(

@@ -18,6 +18,7 @@ from astropy.time import Time
 from ..ephemeris import SunMoon
 from ..errors import InputError
 from ..sites import load_site
+from ..times import check_date
 from .geometry import time_geometry
 from .grid import SampleGrid
 
@@ -36,12 +37,7 @@ def night_window(night, site, *, sun_altitude_deg: float = -12.0, step_min: floa
     noon to local noon, then refined linearly).
     """
     site = load_site(site)
-    if isinstance(night, str):
-        try:
-            night = date.fromisoformat(night.strip())
-        except ValueError:
-            raise InputError(f"cannot read night {night!r}: expected a local date such as "
-                             "2027-03-15", field="night") from None
+    night = parse_night(night)
     noon = datetime.combine(night, dtime(12, 0), tzinfo=site.tz)
     grid = Time(noon) + np.arange(0.0, 24 * 60 + step_min, step_min) * u.min
     alt = SunMoon(grid, site.location).sun_alt_deg - sun_altitude_deg
@@ -69,17 +65,18 @@ def night_slots(night, site, *, step=1 * u.min, sun_altitude_deg: float = -12.0)
     return start + np.arange(n) * step_s * u.s
 
 
-def parse_night(value, field: str = "night") -> date:
-    """A local date from ``YYYY-MM-DD`` (InputError otherwise)."""
+def parse_night(value, field: str = "night", *, file=None, row=None) -> date:
+    """A local date from ``YYYY-MM-DD`` or a date, in the years 1900-2200
+    (:func:`skyaware_sched.times.check_date`); an InputError in one line otherwise."""
     if isinstance(value, datetime):
-        return value.date()
-    if isinstance(value, date):
-        return value
-    try:
-        return date.fromisoformat(str(value).strip())
-    except ValueError:
-        raise InputError(f"cannot read {value!r}: expected a local date such as 2027-02-01",
-                         field=field) from None
+        value = value.date()
+    if not isinstance(value, date):
+        try:
+            value = date.fromisoformat(str(value).strip())
+        except ValueError:
+            raise InputError(f"cannot read {value!r}: expected a local date such as "
+                             "2027-03-15", file=file, row=row, field=field) from None
+    return check_date(value, field=field, file=file, row=row)
 
 
 def night_windows(nights, site, *, sun_altitude_deg: float = -12.0):

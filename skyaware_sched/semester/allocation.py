@@ -136,7 +136,7 @@ def read_allocation(path, grid: NightGrid, site) -> Allocation:
 
 
 def _night_index(value, index, grid, file, row, field) -> int:
-    night = parse_night(value, field)
+    night = parse_night(value, field, file=file, row=row)
     if night not in index:
         raise InputError(f"night {night} is outside the range {grid.nights[0]}.."
                          f"{grid.nights[-1]}", file=file, row=row, field=field)
