@@ -34,6 +34,9 @@ def register(sub):
                    help="local worker processes (default 1; ignored with --scheduler)")
     p.add_argument("--scheduler", default=None,
                    help="Dask distributed scheduler address (tcp://host:8786) to run on")
+    p.add_argument("--semester-plan", default=None, metavar="DIR",
+                   help="a skyaware-sched semester output directory of the same targets: "
+                        "the program-level verdict is then the plan's (default: not assessed)")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=run)
 
@@ -63,7 +66,8 @@ def run(args):
             targets, args.site, instrument=args.instrument, start=args.start, end=args.end,
             budget=args.budget * u.m / u.s, step=args.step * u.min, methods=methods,
             requested_nights=args.nights_per_target, chunk_size=args.chunk_size,
-            max_plots=args.max_plots, scheduler=args.scheduler, workers=args.workers)
+            max_plots=args.max_plots, scheduler=args.scheduler, workers=args.workers,
+            semester=args.semester_plan)
     result.notes.extend(notes)
     with atomic_output_dir(args.out) as tmp:
         written = write_report(result, tmp)
@@ -72,6 +76,7 @@ def run(args):
           f"{p['site']} with {p['instrument']} ({', '.join(p['methods'])}), budget "
           f"{100 * p['budget_ms']:.1f} cm/s")
     print("verdicts: " + ", ".join(f"{k} {v}" for k, v in p["targets_by_verdict"].items()))
+    print(f"program: {p['program_verdict']}: {p['program_reason']}")
     print(f"hours requested {p['hours_requested']:.1f}, shortfall {p['hours_shortfall']:.1f}, "
           f"dark hours needed {p['dark_hours_needed']:.1f}")
     print(f"wrote {len(written)} files to {args.out}")

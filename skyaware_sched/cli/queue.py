@@ -50,6 +50,10 @@ def register(sub):
     p.add_argument("--now", default=None, help="re-plan from this UTC time on")
     p.add_argument("--observed", default=None,
                    help="targets already observed tonight: NAME[:VISITS],NAME...")
+    p.add_argument("--semester-plan", default=None, metavar="DIR",
+                   help="a skyaware-sched semester output directory: tonight's planned "
+                        "visits become the night's requests (only the planned targets, "
+                        "each with its planned number of visits)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--json", action="store_true", help="print queue.json instead of the table")
     p.set_defaults(func=run)
@@ -94,6 +98,7 @@ def run(args):
     from ..nightly import plan_night, summary_text, write_outputs
     from ..notes import collect_warnings
     from ..outputs import check_output_dir, dumps
+    from ..semester import tonight_requests
     from ..targets import demo_targets, read_targets
     from ..times import parse_time
 
@@ -108,6 +113,11 @@ def run(args):
         parse_time(args.now, field="--now")
     baselines = parse_baselines("none" if args.no_baselines else args.baselines)
     targets = demo_targets() if args.targets == "demo" else read_targets(args.targets)
+    semester_note = None
+    if args.semester_plan is not None:
+        targets, semester_note = tonight_requests(args.semester_plan, targets, args.night,
+                                                  site=args.site,
+                                                  instrument=args.instrument)
     conditions = Conditions(seeing_arcsec=args.seeing, transparency=args.transparency,
                             sky_sb=args.sky)
     plan = plan_night(targets, args.night, site=args.site, instrument=args.instrument,
@@ -118,6 +128,8 @@ def run(args):
                       baselines=baselines,
                       conditions=conditions, now=args.now,
                       observed=parse_observed(args.observed))
+    if semester_note:
+        plan.notes.insert(0, semester_note)
     with collect_warnings() as late:  # the night plot's times: the same notes again
         paths = write_outputs(plan, args.out)
     for note in late:

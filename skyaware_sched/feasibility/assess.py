@@ -12,6 +12,7 @@ from ..sites import load_site
 from ..tables import available_tables, load_table
 from .chunks import run_chunks
 from .phases import PHASES, moon_phase_of_slots
+from .program import load_semester, program_verdict
 from .result import FeasibilityResult
 from .summary import SlotSums, summarise
 
@@ -22,7 +23,7 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
                        budget=10 * u.cm / u.s, step=10 * u.min, tables: dict | None = None,
                        methods=None, limits=None, requested_nights=None,
                        chunk_size: int = 32, max_plots: int = 60, scheduler=None,
-                       workers: int = 1, progress=None) -> FeasibilityResult:
+                       workers: int = 1, progress=None, semester=None) -> FeasibilityResult:
     """Semester feasibility of ``targets`` (see :mod:`skyaware_sched.feasibility`).
 
     Parameters
@@ -48,10 +49,14 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
     scheduler : Dask distributed scheduler address (or a ``distributed.Client``); None runs
         the chunks on this machine
     workers : local worker processes when no scheduler is given (1: in this process)
+    semester : the semester plan of the same targets (a SemesterPlan, the output directory
+        of ``skyaware-sched semester``, or a SemesterOutcome): the program-level verdict is
+        then the plan's (:mod:`.program`); None: "not assessed"
     """
     inst = load_instrument(instrument)
     site = load_site(site if site is not None else inst.site)
     budget_ms = _check_inputs(targets, budget, chunk_size, workers, start, end)
+    outcome = load_semester(semester, targets.names, site.id, inst.id)  # before the work
     want_auto = (AUTO in methods) if methods is not None else (
         tables is None and len(inst.supported_methods) > 1)
     if methods is not None:
@@ -84,8 +89,11 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
 
     results = run_chunks(targets, chunks, keep_all, args, scheduler, int(workers), progress)
     sums = _gather(results, chunks, keep_all, plotted, n_t, grid, method_list)
-    return summarise(targets, grid, method_list, tables, budget_ms, site, inst, sums,
-                     illum_night, plotted, requested_nights, notes)
+    result = summarise(targets, grid, method_list, tables, budget_ms, site, inst, sums,
+                       illum_night, plotted, requested_nights, notes)
+    result.program.update(program_verdict(outcome, result.program["start"],
+                                          result.program["end"], budget_ms))
+    return result
 
 
 def _check_inputs(targets, budget, chunk_size, workers, start, end) -> float:

@@ -39,6 +39,8 @@ def write_report(result: FeasibilityResult, out_dir, *, title: str | None = None
         f"(|bias| + sigma), slots every {p['step_min']:g} min. Methods assessed: "
         f"{', '.join(p['methods'])}.", "",
         "## Program", "",
+        f"- Program verdict (from the semester plan, which plans the targets together): "
+        f"**{p['program_verdict']}**: {markdown_text(p['program_reason'])}",
         f"- Targets: {p['targets']}: " + ", ".join(f"{k} {v}" for k, v in
                                                    p["targets_by_verdict"].items()),
         f"- Hours requested (visits x exposure time x nights): {p['hours_requested']:.1f} h; "

@@ -11,7 +11,9 @@ given the weather (docs/semester.md).
 night-by-night search), :mod:`.solve` (the steps and the gap), :mod:`.visits` (the plan as
 a table), :mod:`.checker` (the independent check), :mod:`.weather` (nights lost),
 :mod:`.repair` (the plan through the weather), :mod:`.summary` (completion, reasons),
-:mod:`.result`, :mod:`.report` and :mod:`.plots`.
+:mod:`.result`, :mod:`.report` and :mod:`.plots`; and for the other jobs :mod:`.tonight`
+(a night's planned visits as the queue's requests) and :mod:`.outcome` (the program verdict
+that feasibility reports).
 """
 from __future__ import annotations
 
@@ -19,16 +21,21 @@ from .allocation import Allocation, full_allocation, read_allocation
 from .checker import check_plan, forecast_visits
 from .greedy import plan_greedy
 from .model import build_model
+from .outcome import (PROGRAM_VERDICTS, SemesterOutcome, check_same_setup, outcome_of,
+                      read_outcome)
 from .plan import plan_semester
 from .problem import SemesterProblem, problem_from_requests
 from .report import OUTPUT_FILES, plan_frame, write_outputs
 from .requests import Requests, requests_from_targets
 from .result import SemesterPlan
 from .solve import SolveReport, plan_value, solve_semester
+from .tonight import tonight_requests
 from .weather import WeatherModel, simulate_clear, weather_model
 
 __all__ = ["plan_semester", "SemesterPlan", "write_outputs", "plan_frame", "OUTPUT_FILES",
            "Requests", "requests_from_targets", "Allocation", "read_allocation",
            "full_allocation", "SemesterProblem", "problem_from_requests", "build_model",
            "plan_greedy", "solve_semester", "SolveReport", "plan_value", "check_plan",
-           "forecast_visits", "WeatherModel", "weather_model", "simulate_clear"]
+           "forecast_visits", "WeatherModel", "weather_model", "simulate_clear",
+           "tonight_requests", "SemesterOutcome", "read_outcome", "outcome_of",
+           "check_same_setup", "PROGRAM_VERDICTS"]
