@@ -81,29 +81,23 @@ def test_cpsat_solution_is_valid_and_beats_greedy():
 
 def test_slew_model_solution_is_valid():
     problem, result = solved(slews=True)
-    assert result.solver.details["slew_formulation"] == "pairwise"
     assert result.solver.status in ("OPTIMAL", "FEASIBLE")
     assert check_result(result) == []  # slews recomputed with astropy at the real times
     assert result.solver.science >= solve_greedy(problem).solver.science - 1e-9
-    # the AddCircuit formulation of the same slews: valid, and the same proven optimum
-    circuit = solve_cpsat(problem, time_limit_s=20.0, slews="circuit")
-    assert circuit.solver.details["slew_formulation"] == "circuit"
-    assert check_result(circuit) == []
-    if result.solver.status == circuit.solver.status == "OPTIMAL":
-        assert circuit.solver.science == pytest.approx(result.solver.science)
-    # the time-indexed formulation builds the same circuit (one helper) on a smaller night
-    small = random_night(n=12, slews=True)
-    indexed = solve_cpsat(small, time_limit_s=10.0, formulation="time-indexed")
-    compact = solve_cpsat(small, time_limit_s=10.0)
-    assert check_result(indexed) == [] and indexed.solver.details["arcs"] > 0
-    if indexed.solver.status == compact.solver.status == "OPTIMAL":
-        assert indexed.solver.science == pytest.approx(compact.solver.science)
+    # the relaxation's bound and the independent LP bound both hold the schedule
+    assert result.solver.science <= result.solver.science_bound + 1e-9
+    assert result.solver.science <= lp_bound(problem)["bound"] + 1e-6
+    details = result.solver.details
+    assert details["bound_s"] <= details["phase1_s"] <= result.solver.wall_s
+    assert details["slew_pairs"] > 0 and details["kernel_rounds"] or details["bound_status"]
     # slews cost time: never more science than with only the settle time between visits
     settle_only = problem.subset(np.arange(problem.n_targets))
     settle_only.overheads = Overheads.fixed(problem.overheads.settle_s)
     relaxed = solve_cpsat(settle_only, time_limit_s=20.0)
     if relaxed.solver.status == "OPTIMAL":
         assert result.solver.science <= relaxed.solver.science + 1e-9
+    with pytest.raises(ValueError):
+        solve_cpsat(problem, formulation="time-indexed")  # fixed overheads only
 
 
 def _mutated(problem, visits):

@@ -16,6 +16,10 @@ contamination corrections apply (:attr:`Instrument.supported_methods`):
 ``ccf_mask_types`` lists the stellar CCF masks the instrument's pipeline offers (iCCF
 ESPRESSO-format masks, docs/spectral_types.md); a star is correlated with the one nearest
 its type in Teff (:meth:`Instrument.ccf_mask_for`).
+
+An optional ``[slew]`` table describes how the telescope moves between targets (alt-az axes
+moving at once, a settle + acquisition time, an optional azimuth cable-wrap limit), for the
+queue's sequence-dependent overheads (``skyaware_sched.queue.Overheads.from_instrument``).
 """
 from __future__ import annotations
 
@@ -86,6 +90,28 @@ BUNDLE_SCHEMA: dict[str, Field] = {
     "read_noise_e": Field(float, lo=0.0, hi=100.0, doc="imager read noise per pixel, e-"),
     "source": Field(str, required=False, default=""),
 }
+SLEW_SCHEMA: dict[str, Field] = {
+    "az_rate_deg_s": Field(float, lo=0.01, hi=30.0, doc="azimuth slew rate, deg/s"),
+    "alt_rate_deg_s": Field(float, lo=0.01, hi=30.0, doc="elevation slew rate, deg/s"),
+    "settle_s": Field(float, lo=0.0, hi=3600.0,
+                      doc="settle + acquisition after every slew (and before the first target), s"),
+    "az_wrap_deg": Field(float, lo=0.0, hi=360.0, required=False, default=None,
+                         doc="azimuth the mount cannot slew through (cable wrap); absent: the "
+                             "short way round"),
+    "source": Field(str, required=False, default=""),
+}
+
+
+@dataclass(frozen=True)
+class Slew:
+    """How the telescope moves between targets (the ``[slew]`` table): both alt-az axes at
+    once at their rates, then ``settle_s``; ``az_wrap_deg`` is an azimuth it cannot cross."""
+
+    az_rate_deg_s: float
+    alt_rate_deg_s: float
+    settle_s: float
+    az_wrap_deg: float | None = None
+    source: str = ""
 
 
 @dataclass(frozen=True)
@@ -134,6 +160,7 @@ class Instrument:
     ccf_mask_types: tuple[str, ...] = TEMPLATE_TYPES
     notes: str = ""
     bundle: Bundle | None = None
+    slew: Slew | None = None
     sources: tuple[tuple[str, str], ...] = ()
     path: str = ""
     acquisition_s: float = 300.0
@@ -179,8 +206,9 @@ class Instrument:
     def as_dict(self) -> dict:
         """Every parameter (and its source) as plain data, for metadata and JSON."""
         out = {k: getattr(self, k) for k in self.__dataclass_fields__
-               if k not in ("bundle", "sources")}
+               if k not in ("bundle", "slew", "sources")}
         out["bundle"] = None if self.bundle is None else dict(self.bundle.__dict__)
+        out["slew"] = None if self.slew is None else dict(self.slew.__dict__)
         out["sources"] = dict(self.sources)
         out["supported_methods"] = list(self.supported_methods)
         out["read_noise_var_per_extracted_pixel"] = self.read_noise_var
@@ -193,30 +221,29 @@ def _schema_with_sources() -> dict[str, Field]:
     for key in INSTRUMENT_SCHEMA:
         schema[f"{key}_source"] = Field(str, required=False, default="")
     schema["bundle"] = Field(dict, required=False, default=None)  # checked separately
+    schema["slew"] = Field(dict, required=False, default=None)  # checked separately
     return schema
 
 
 def _instrument_from_dict(data: dict, file) -> Instrument:
     if not isinstance(data, dict):
         raise InputError("expected a TOML table", file=file)
-    bundle_data = data.get("bundle")
-    flat = {k: v for k, v in data.items() if k != "bundle"}
-    values = validate(flat, {k: v for k, v in _schema_with_sources().items() if k != "bundle"}, file)
+    tables = ("bundle", "slew")
+    flat = {k: v for k, v in data.items() if k not in tables}
+    values = validate(flat, {k: v for k, v in _schema_with_sources().items() if k not in tables},
+                      file)
     if values["wave_max_A"] <= values["wave_min_A"] * 1.01:
         raise InputError(f"wave_max_A ({values['wave_max_A']}) must exceed wave_min_A "
                          f"({values['wave_min_A']}) by > 1%", file=file, field="wave_max_A")
     if values["second_fibre"] in ("sky", "sky_or_calibration") and values["sky_fibre_separation_arcsec"] <= 0:
         raise InputError("a sky fibre needs sky_fibre_separation_arcsec > 0", file=file,
                          field="sky_fibre_separation_arcsec")
-    bundle = None
-    if bundle_data is not None:
-        if not isinstance(bundle_data, dict):
-            raise InputError("expected a [bundle] table", file=file, field="bundle")
-        bundle = Bundle(**validate(bundle_data, BUNDLE_SCHEMA, file, section="bundle"))
+    bundle = _table(data, "bundle", BUNDLE_SCHEMA, Bundle, file)
+    slew = _table(data, "slew", SLEW_SCHEMA, Slew, file)
     values["ccf_mask_types"] = _mask_types(values["ccf_mask_types"], file)
     fields = {k: values[k] for k in Instrument.__dataclass_fields__ if k in values}
     sources = tuple((k, values[k]) for k in values if k.endswith("_source") and values[k])
-    inst = Instrument(**fields, bundle=bundle, sources=sources, path=str(file))
+    inst = Instrument(**fields, bundle=bundle, slew=slew, sources=sources, path=str(file))
     _check_order_layout(inst, file)
     return inst
 
@@ -239,6 +266,16 @@ def _mask_types(given, file) -> tuple[str, ...]:
         raise InputError("ccf_mask_types must list at least one type", file=file,
                          field="ccf_mask_types")
     return tuple(t for t in TEMPLATE_TYPES if t in codes)
+
+
+def _table(data: dict, name: str, schema: dict[str, Field], kind, file):
+    """An optional sub-table (``[bundle]``, ``[slew]``) validated into ``kind``, or None."""
+    table = data.get(name)
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise InputError(f"expected a [{name}] table", file=file, field=name)
+    return kind(**validate(table, schema, file, section=name))
 
 
 def _check_order_layout(inst: Instrument, file):

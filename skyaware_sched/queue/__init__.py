@@ -6,18 +6,19 @@ independent validity checker; :func:`lp_bound` an independent LP upper bound. Se
 from .astroplan_baseline import solve_astroplan, standard_constraints
 from .bound import lp_bound
 from .check import check_result, check_schedule
+from .compact import CompactModel
 from .cpsat import solve_cpsat
 from .greedy import greedy_visits, solve_greedy
+from .model import Prepared, prepare
 from .problem import Budget, Overheads, QueueProblem
 from .reasons import (REASON_CROWDED, REASON_FREE_UNUSED, REASON_LOST, REASON_NEVER_UP,
                       REASON_NIGHT_FULL, REASON_NOT_FOUND, REASON_OVER_BUDGET, occupancy,
                       unscheduled_reasons)
 from .result import QueueResult, SolverReport, build_result, metrics
 
-__all__ = ["Budget", "Overheads", "QueueProblem", "QueueResult", "SolverReport",
-           "REASON_LOST", "REASON_NEVER_UP", "REASON_NOT_FOUND", "REASON_OVER_BUDGET",
-           "REASON_NIGHT_FULL", "REASON_CROWDED", "REASON_FREE_UNUSED", "occupancy",
-           "unscheduled_reasons",
-           "build_result", "check_result", "check_schedule", "greedy_visits", "lp_bound",
-           "metrics", "solve_astroplan", "solve_cpsat", "solve_greedy",
-           "standard_constraints"]
+__all__ = ["Budget", "CompactModel", "Overheads", "Prepared", "QueueProblem", "QueueResult",
+           "SolverReport", "REASON_LOST", "REASON_NEVER_UP", "REASON_NOT_FOUND",
+           "REASON_OVER_BUDGET", "REASON_NIGHT_FULL", "REASON_CROWDED", "REASON_FREE_UNUSED",
+           "occupancy", "unscheduled_reasons", "build_result", "check_result",
+           "check_schedule", "greedy_visits", "lp_bound", "metrics", "prepare",
+           "solve_astroplan", "solve_cpsat", "solve_greedy", "standard_constraints"]

@@ -3,12 +3,13 @@ time-indexed model, solved with HiGHS (scipy.optimize.linprog).
 
 Variables ``0 <= x[t, v, s] <= 1`` for every allowed visit start s (no thinning); constraints:
 ``sum_s x[t, v, s] <= 1`` per visit; ``sum x[t, v, s] <= 1`` over the visit intervals
-[s - lead_in, s + length) that contain each interval start point (interval cliques; lead_in =
-the least overhead that can precede a visit of the target, see model.Prepared); for visits
-after the first, ``sum_{s' <= s} x[t, v, s'] <= sum_{s' <= s - spacing} x[t, v-1, s']``
-(visit v cannot start before visit v-1 plus its spacing). Sequence-dependent slews are relaxed
-to the smallest transition into each target. Every schedule valid for the problem is feasible here, so
-the optimum is an upper bound on the priority sum of any valid schedule (at any stride).
+[s - lead_in, s + length + lead_out) that contain each interval start point (interval cliques;
+lead_in / lead_out = the relaxed overheads of model.Prepared: with slews, the least gap into
+each target at any time and what every gap out of it leaves beyond the next lead_in); for
+visits after the first, ``sum_{s' <= s} x[t, v, s'] <= sum_{s' <= s - spacing} x[t, v-1, s']``
+(visit v cannot start before visit v-1 plus its spacing). Every schedule valid for the problem
+is feasible here, so the optimum is an upper bound on the priority sum of any valid schedule
+(at any stride); tests/test_queue_bounds.py checks it against brute force.
 """
 from __future__ import annotations
 
@@ -39,8 +40,8 @@ def lp_bound(problem: QueueProblem, *, time_limit_s: float = 60.0) -> dict:
                 "n_columns": 0}
     ct, cv, cs = (np.concatenate(a) for a in (cols_t, cols_v, cols_s))
     n = ct.size
-    a = cs - np.where(cv == 0, prep.lead_first[ct], prep.lead_in[ct])
-    b = cs + prep.visit_slots[ct]
+    a = cs - np.where(cv == 0, prep.lead_in[ct], prep.lead_in_repeat[ct])
+    b = cs + prep.visit_slots[ct] + prep.lead_out[ct]
     points = np.unique(a)
     lo = np.searchsorted(points, a, side="left")
     hi = np.searchsorted(points, b, side="left")
@@ -56,7 +57,7 @@ def lp_bound(problem: QueueProblem, *, time_limit_s: float = 60.0) -> dict:
     r, c, vals = [], [], []
     row = 0
     for t in np.unique(ct[cv > 0]):
-        gap = max(int(prep.spacing_slots[t]), int(prep.visit_slots[t]) + lead, 1)
+        gap = max(int(prep.spacing_slots[t]), int(prep.visit_slots[t]) + lead, 1)  # lead <= any gap
         for v in range(1, int(problem.visits[t])):
             cur = np.flatnonzero((ct == t) & (cv == v))
             prev = np.flatnonzero((ct == t) & (cv == v - 1))

@@ -35,8 +35,13 @@ def _slew_s(problem: QueueProblem, t_from: int, t_to: int, slots) -> float:
     else:
         alt1, az1 = problem.alt_deg[t_from, slots], problem.az_deg[t_from, slots]
         alt2, az2 = problem.alt_deg[t_to, slots], problem.az_deg[t_to, slots]
-    daz = np.abs(np.asarray(az1) - np.asarray(az2)) % 360.0
-    daz = np.minimum(daz, 360.0 - daz)
+    if ov.az_wrap_deg is None:  # the short way round
+        daz = np.abs(np.asarray(az1) - np.asarray(az2)) % 360.0
+        daz = np.minimum(daz, 360.0 - daz)
+    else:  # never through the wrap limit: azimuths unrolled to [wrap, wrap + 360)
+        unrolled1 = np.mod(np.asarray(az1) - ov.az_wrap_deg, 360.0)
+        unrolled2 = np.mod(np.asarray(az2) - ov.az_wrap_deg, 360.0)
+        daz = np.abs(unrolled1 - unrolled2)
     dalt = np.abs(np.asarray(alt1) - np.asarray(alt2))
     return float(np.max(np.maximum(daz / ov.slew_rate_az_deg_s, dalt / ov.slew_rate_alt_deg_s)))
 

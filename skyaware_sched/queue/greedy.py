@@ -27,7 +27,8 @@ from .result import QueueResult, SolverReport, build_result
 
 
 class _Timeline:
-    """Placed visits sorted by start; checks the overhead rule start_next >= end_prev + T."""
+    """Placed visits sorted by start; checks the overhead rule start_next >= end_prev + gap
+    (``Prepared.gap``: the acquisition, or the time-local slew)."""
 
     def __init__(self, prep: Prepared, n_slots: int):
         self.prep = prep
@@ -42,11 +43,11 @@ class _Timeline:
         i = bisect.bisect_left(self.starts, s)
         if i > 0:
             ps, pt = self.items[i - 1]
-            if ps + prep.visit_slots[pt] + prep.transition[pt, t] > s:
+            if ps + prep.visit_slots[pt] + prep.gap(pt, t, s) > s:
                 return False
         if i < len(self.items):
             ns, nt = self.items[i]
-            if s + prep.visit_slots[t] + prep.transition[t, nt] > ns:
+            if s + prep.visit_slots[t] + prep.gap(t, nt, ns) > ns:
                 return False
         return True
 
@@ -58,11 +59,11 @@ class _Timeline:
         left = prep.lead
         if i > 0:
             ps, pt = self.items[i - 1]
-            left = ps + prep.visit_slots[pt] + prep.transition[pt, t]
+            left = ps + prep.visit_slots[pt] + prep.gap(pt, t, s)
         right = self.n_slots
         if i < len(self.items):
             ns, nt = self.items[i]
-            right = ns - prep.transition[t, nt]
+            right = ns - prep.gap(t, nt, ns)
         return int(min(s - left, right - (s + prep.visit_slots[t])))
 
     def add(self, t: int, s: int):
@@ -127,14 +128,13 @@ def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: 
                 if len(placed[t]) >= problem.visits[t]:
                     continue
                 c = cands[t]
-                earliest = now + (prep.transition[last, t] if last is not None else 0)
-                c = c[c >= max(earliest, prep.lead)]
+                c = c[c >= max(now, prep.lead)]
                 window = []
                 for s in c:
                     s = int(s)
                     if window and s > window[0] + lookahead_slots:
                         break
-                    if ok(t, s):
+                    if (last is None or s >= now + prep.gap(last, t, s)) and ok(t, s):
                         window.append(s)
                 if not window:
                     continue
@@ -174,16 +174,17 @@ def shift_to_cheapest(problem: QueueProblem, prep: Prepared, visits, *, stride: 
     cap = problem.budget.per_target_total_ms
     cands = {t: candidate_starts(prep.allowed[t], stride) for t, _ in visits}
     for k, (t, s) in enumerate(visits):
-        lo = prep.lead
-        if k > 0:
+        c = cands[t]
+        if k > 0:  # after the previous visit (its gap depends on the start with slews)
             pt, ps = visits[k - 1]
-            lo = ps + int(prep.visit_slots[pt]) + int(prep.transition[pt, t])
-        hi = problem.n_slots
+            end = ps + int(prep.visit_slots[pt])
+            c = c[c >= end]
+            c = c[np.array([x >= end + prep.gap(pt, t, int(x)) for x in c], dtype=bool)]
+        else:
+            c = c[c >= prep.lead]
         if k + 1 < len(visits):
             nt, ns = visits[k + 1]
-            hi = ns - int(prep.visit_slots[t]) - int(prep.transition[t, nt])
-        c = cands[t]
-        c = c[(c >= lo) & (c <= hi)]
+            c = c[c + int(prep.visit_slots[t]) + prep.gap(t, nt, ns) <= ns]
         others = [o for j, (ot, o) in enumerate(visits) if ot == t and j != k]
         spacing = max(int(prep.spacing_slots[t]), 1)
         c = np.array([x for x in c if all(abs(int(x) - o) >= spacing for o in others)],

@@ -1,6 +1,15 @@
 """Quantities every scheduler shares: allowed visit starts (candidates), the overhead between
-consecutive visits, and the tie-break cost. Kept in one place so the CP-SAT model, the greedy
-baseline and the hint agree exactly (the checker in :mod:`.check` recomputes them on its own).
+consecutive visits, its relaxation for bounds, and the tie-break cost. Kept in one place so the
+CP-SAT models, the greedy baseline and the hints agree exactly (the checker in :mod:`.check`
+recomputes overheads on its own, with astropy).
+
+Overheads are in slots. With a fixed acquisition every visit needs ``lead`` slots after the
+previous one. With sequence-dependent slews the need depends on the pair AND the time:
+:func:`slew_gap_table` gives, for a visit of b starting in slot s after a visit of a, the least
+gap g (slots from a's end to s) such that every gap >= g satisfies the checker's rule
+``g * slot_s >= settle + max(slew at the end of a, slew at s)``; a gap of ``max_gap`` slots is
+always enough. Evaluating the slew at the real time, not its worst case over the night, is
+what keeps the model exact (TTP evaluates it in 3 blocks a night, Handley et al. 2024).
 """
 from __future__ import annotations
 
@@ -14,17 +23,17 @@ from .problem import QueueProblem
 @dataclass
 class Prepared:
     """allowed : bool (n, n_slots) visit may start there (windows, hard budget, grid edges).
-    transition : int (n, n) slots that must separate the END of a visit of target i from the
-        START of the next visit (of target j): fixed acquisition, or settle + the largest slew
-        between i and j over the times either could be observed (conservative for an alt-az
-        mount whose slews change through the night).
-    lead : int, slots before the first visit of the night (acquisition or settle).
-    lead_in : int (n,), the least overhead that can precede a visit of target i when it is not
-        the night's first: min over possible predecessors j of transition[j, i] (j = i
-        included: a later visit may follow an earlier one of the same target).
-    lead_first : int (n,), the same for a target's FIRST visit (j = i excluded). ``[s - lead_in, s + length)`` intervals of consecutive visits
-        never overlap, so they give a valid and tighter NoOverlap / LP relaxation (interval
-        starts may be negative: the first visit only needs ``lead``).
+    lead : int, slots before the first visit of the night (acquisition, or settle).
+    gap_table : int8 (n_slots, n, n) or None (fixed overhead): ``gap_table[s, a, b]`` = least
+        gap in slots between the end of a visit of a and the start s of a visit of b (see the
+        module docstring; a == b: the settle time only). ``None``: every gap is ``lead``.
+    max_gap : int, a gap this long always suffices.
+    lead_in, lead_out : int (n,), a RELAXATION of the gaps for bounds: for every pair of
+        targets that may follow one another, ``lead_out[a] + lead_in[b] <= gap`` at any time.
+        Intervals ``[s - lead_in, s + length + lead_out)`` of consecutive visits then never
+        overlap (a valid NoOverlap / LP relaxation; interval starts may be negative: the
+        first visit only needs ``lead``). ``lead_in_repeat`` is lead_in for a visit that may
+        directly follow the same target's previous one (spacing shorter than a transition).
     visit_slots, spacing_slots : int (n,).
     tie : float (n, n_slots) in [0, 1], the tie-break cost of a visit starting there.
     penalty : float (n, n_slots) >= 0, soft-budget cost in priority units (0 if hard).
@@ -32,38 +41,97 @@ class Prepared:
     """
 
     allowed: np.ndarray
-    transition: np.ndarray
     lead: int
+    gap_table: np.ndarray | None
+    max_gap: int
     lead_in: np.ndarray
-    lead_first: np.ndarray
+    lead_in_repeat: np.ndarray
+    lead_out: np.ndarray
     visit_slots: np.ndarray
     spacing_slots: np.ndarray
     tie: np.ndarray
     penalty: np.ndarray
     accumulated: np.ndarray
 
+    def gap(self, a: int, b: int, s: int) -> int:
+        """Slots needed between the end of a visit of ``a`` and a visit of ``b`` starting in
+        slot ``s``."""
+        if self.gap_table is None:
+            return self.lead
+        return int(self.gap_table[min(s, self.gap_table.shape[0] - 1), a, b])
 
-def slew_transition_slots(problem: QueueProblem) -> np.ndarray:
-    """(n, n) settle + worst-case slew in slots, for the sequence-dependent overhead model.
+    def relaxed_lead(self, t: int, visit: int) -> int:
+        """The relaxed lead-in of a target's visit number ``visit`` (see lead_in)."""
+        return int(self.lead_in_repeat[t] if visit > 0 else self.lead_in[t])
 
-    For targets i, j the slew is evaluated at every slot where i could be ending a visit or j
-    could be starting one (observable, dilated by one exposure), and the maximum is kept."""
+
+def slew_gap_table(problem: QueueProblem, active: np.ndarray) -> tuple[np.ndarray, int]:
+    """(gap_table int8 (n_slots, n, n), max_gap) for sequence-dependent slews.
+
+    ``need(tau) = ceil((settle + slew_ab(tau)) / slot)`` is the gap the slew at slot tau alone
+    asks for; a gap g before a start in s is valid when g >= need(s) and g >= need(s - g) (the
+    checker's rule: the slew at the end of a and at the start of b). The table holds the least
+    g from which every larger gap is valid. Rows and columns of targets that are never
+    allowed (``~active``) are left at max_gap."""
     ov = problem.overheads
     alt, az = problem.altaz()
     n, m = problem.observable.shape
-    masks = problem.observable.copy()
-    for t in range(n):
-        e = int(problem.exposure_slots[t])
-        idx = np.flatnonzero(problem.observable[t])
-        for d in range(1, e + 1):
-            masks[t, np.minimum(idx + d, m - 1)] = True
-    out = np.zeros((n, n), dtype=int)
-    for i in range(n):
-        slew = ov.slew_s(alt[i][None, :], az[i][None, :], alt, az)  # (n, m)
-        use = masks | masks[i][None, :]
-        worst = np.where(use, slew, 0.0).max(axis=1) if m else np.zeros(n)
-        out[i] = problem.slots(ov.settle_s + worst)
-    return out
+    max_gap = int(problem.slots(ov.settle_s + ov.max_slew_s()))
+    table = np.full((m, n, n), max_gap, dtype=np.int8)
+    idx = np.flatnonzero(active)
+    settle = int(problem.slots(ov.settle_s))
+    for a in idx:
+        slew = ov.slew_s(alt[a][None, :], az[a][None, :], alt[idx], az[idx])  # (k, m)
+        need = problem.slots(ov.settle_s + slew)
+        least = np.full(need.shape, max_gap, dtype=np.int16)
+        for g in range(max_gap - 1, -1, -1):
+            before = np.zeros_like(need) if g == 0 else np.concatenate(
+                [np.zeros((need.shape[0], g), dtype=need.dtype), need[:, : m - g]], axis=1)
+            ok = (g >= need) & (g >= before)
+            least = np.where(ok & (least == g + 1), g, least)
+        table[:, a, idx] = least.T
+        table[:, a, a] = settle
+    return table, max_gap
+
+
+def relaxed_leads(problem: QueueProblem, allowed: np.ndarray, gap_table: np.ndarray | None,
+                  lead: int, max_gap: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lead_in, lead_in_repeat, lead_out), see :class:`Prepared`.
+
+    With slews, lead_in[b] = the least gap before b from any other target at any allowed start
+    of b (the slew at b's start alone: a lower bound on every valid gap), lead_out[a] = the
+    least of gap(a -> b) - lead_in[b] over the other targets b (the 'minimum in AND out'
+    relaxation). A target whose visits may follow one another directly (spacing - visit
+    length < max_gap) gets lead_out = 0 and lead_in_repeat = the settle time, the gap it needs
+    after itself. With a fixed overhead, lead_in = acquisition and lead_out = 0."""
+    n = problem.n_targets
+    repeats = (problem.visits > 1) & (problem.spacing_slots - problem.visit_slots < max_gap)
+    if gap_table is None or n == 0:
+        lead_in = np.full(n, lead, dtype=int)
+        return lead_in, lead_in.copy(), np.zeros(n, dtype=int)
+    ov = problem.overheads
+    alt, az = problem.altaz()
+    settle = int(problem.slots(ov.settle_s))
+    active = np.flatnonzero(allowed.any(axis=1))
+    big = np.iinfo(np.int32).max
+    least_in = np.full(n, big)
+    need_at = {}
+    for b in active:
+        s = np.flatnonzero(allowed[b])
+        slew = ov.slew_s(alt[active][:, s], az[active][:, s], alt[b, s][None, :], az[b, s][None, :])
+        need = problem.slots(ov.settle_s + slew)  # (k, len(s)), a = active[k]
+        need[active == b] = big
+        need_at[b] = need.min(axis=1)  # least gap a -> b over b's starts, per a
+        least_in[b] = need.min() if need.size else big
+    lead_in = np.where(least_in < big, np.maximum(least_in, settle), lead).astype(int)
+    lead_out = np.zeros(n, dtype=int)
+    for k, a in enumerate(active):
+        if repeats[a]:
+            continue  # a may follow itself after the settle time only
+        slack = [need_at[b][k] - lead_in[b] for b in active if b != a]
+        lead_out[a] = max(int(min(slack)), 0) if slack else 0
+    lead_in_repeat = np.where(repeats, np.minimum(lead_in, settle), lead_in).astype(int)
+    return lead_in, lead_in_repeat, lead_out
 
 
 def tie_cost(problem: QueueProblem) -> np.ndarray:
@@ -89,11 +157,10 @@ def tie_cost(problem: QueueProblem) -> np.ndarray:
 def prepare(problem: QueueProblem) -> Prepared:
     n, m = problem.observable.shape
     lead = problem.lead_slots
-    if problem.overheads.sequence_dependent and n:
-        transition = slew_transition_slots(problem)
-    else:
-        transition = np.full((n, n), lead, dtype=int)
     allowed = problem.visit_start_ok(budget=True)
+    gap_table, max_gap = None, lead
+    if problem.overheads.sequence_dependent and n:
+        gap_table, max_gap = slew_gap_table(problem, allowed.any(axis=1))
     vc = problem.visit_contamination() if n else np.zeros((0, m, 1))
     k = problem.exposures_per_visit
     mask = (np.arange(vc.shape[2])[None, :] < k[:, None])[:, None, :]
@@ -106,17 +173,9 @@ def prepare(problem: QueueProblem) -> Prepared:
     accumulated = np.where(mask, np.where(np.isfinite(vc), vc, 1e9), 0.0).sum(axis=2)
     if problem.contamination_ms is None:
         accumulated = np.zeros((n, m))
-    if n:
-        incoming = transition.astype(float)
-        with_self = incoming.min(axis=0)
-        np.fill_diagonal(incoming, np.inf)  # a target's first visit never follows itself
-        others = incoming.min(axis=0)
-        lead_first = np.maximum(np.where(np.isfinite(others), others, lead), lead).astype(int)
-        lead_in = np.maximum(np.minimum(with_self, lead_first), lead).astype(int)
-    else:
-        lead_first = lead_in = np.zeros(0, dtype=int)
-    return Prepared(allowed=allowed, transition=transition, lead=lead, lead_in=lead_in,
-                    lead_first=lead_first,
+    lead_in, lead_in_repeat, lead_out = relaxed_leads(problem, allowed, gap_table, lead, max_gap)
+    return Prepared(allowed=allowed, lead=lead, gap_table=gap_table, max_gap=max_gap,
+                    lead_in=lead_in, lead_in_repeat=lead_in_repeat, lead_out=lead_out,
                     visit_slots=problem.visit_slots, spacing_slots=problem.spacing_slots,
                     tie=tie_cost(problem), penalty=penalty, accumulated=accumulated)
 
@@ -132,3 +191,14 @@ def candidate_starts(allowed_row: np.ndarray, stride: int) -> np.ndarray:
     lasts = np.r_[idx[edges], idx[-1]]
     keep = idx[idx % stride == 0]
     return np.unique(np.r_[keep, firsts, lasts])
+
+
+def gap_violations(prep: Prepared, visits) -> list[int]:
+    """Indices k (in time order) where visit k+1 starts closer to the end of visit k than their
+    gap needs (``Prepared.gap``); -1 first if the first visit leaves no room for ``lead``."""
+    visits = sorted(visits, key=lambda v: v[1])
+    bad = [-1] if visits and visits[0][1] < prep.lead else []
+    for k, ((a, sa), (b, sb)) in enumerate(zip(visits, visits[1:])):
+        if sb - (sa + int(prep.visit_slots[a])) < prep.gap(a, b, sb):
+            bad.append(k)
+    return bad

@@ -72,10 +72,11 @@ class Overheads:
       (slew + settle + acquisition lumped together). Default 300 s.
     * sequence-dependent model (both slew rates given): ``settle_s + slew`` where
       ``slew = max(|d az| / slew_rate_az_deg_s, |d alt| / slew_rate_alt_deg_s)`` between the
-      previous target and the next one (alt-az mount, axes move at once; |d az| taken the
-      short way round, cable wrap ignored); the first visit of the night pays ``settle_s``.
-      Defaults used by :meth:`wiyn_like`: 1.0 deg/s per axis and 120 s settle + acquisition
-      (assumed, WIYN-like order of magnitude, not a measured WIYN figure).
+      previous target and the next one (alt-az mount, both axes move at once); |d az| is taken
+      the short way round, or, with ``az_wrap_deg``, the way that does not cross that azimuth
+      (a cable-wrap limit, as TTP models Keck I). The first visit of the night pays
+      ``settle_s``. The numbers come from an instrument's ``[slew]`` table
+      (:meth:`from_instrument`; :meth:`wiyn_like` = NEID's, :meth:`keck_like` = KPF's).
 
     ``readout_s`` is added after every exposure (detector readout, default 0 s).
     Durations are rounded UP to whole slots.
@@ -86,6 +87,7 @@ class Overheads:
     slew_rate_az_deg_s: float | None = None
     slew_rate_alt_deg_s: float | None = None
     settle_s: float = 120.0
+    az_wrap_deg: float | None = None
 
     def __post_init__(self):
         for name in ("acquisition_s", "readout_s", "settle_s"):
@@ -96,6 +98,8 @@ class Overheads:
             raise InputError("give both slew rates or neither", field="slew_rate_az_deg_s")
         if rates[0] is not None and not (rates[0] > 0 and rates[1] > 0):
             raise InputError("slew rates must be > 0 deg/s", field="slew_rate_az_deg_s")
+        if self.az_wrap_deg is not None and not 0.0 <= self.az_wrap_deg <= 360.0:
+            raise InputError("az_wrap_deg must be in [0, 360] deg", field="az_wrap_deg")
 
     @property
     def sequence_dependent(self) -> bool:
@@ -106,17 +110,47 @@ class Overheads:
         return cls(acquisition_s=acquisition_s, readout_s=readout_s)
 
     @classmethod
+    def from_instrument(cls, instrument, readout_s: float = 0.0) -> "Overheads":
+        """Sequence-dependent slews from an instrument's ``[slew]`` table (a packaged id such as
+        ``"neid-hr"``, a TOML path or an Instrument)."""
+        from ..instruments import load_instrument
+
+        inst = load_instrument(instrument)
+        if inst.slew is None:
+            raise InputError(f"instrument {inst.id!r} has no [slew] table (telescope slew "
+                             "rates); add one to its TOML file or use a fixed acquisition time",
+                             field="slews")
+        return cls(readout_s=readout_s, slew_rate_az_deg_s=inst.slew.az_rate_deg_s,
+                   slew_rate_alt_deg_s=inst.slew.alt_rate_deg_s, settle_s=inst.slew.settle_s,
+                   az_wrap_deg=inst.slew.az_wrap_deg)
+
+    @classmethod
     def wiyn_like(cls, readout_s: float = 0.0) -> "Overheads":
-        """Sequence-dependent slews, 1 deg/s per axis, 120 s settle + acquisition (assumed)."""
-        return cls(readout_s=readout_s, slew_rate_az_deg_s=1.0, slew_rate_alt_deg_s=1.0,
-                   settle_s=120.0)
+        """WIYN-like slews (NEID's ``[slew]`` table: 1 deg/s per axis, 120 s settle, assumed)."""
+        return cls.from_instrument("neid-hr", readout_s=readout_s)
+
+    @classmethod
+    def keck_like(cls, readout_s: float = 0.0) -> "Overheads":
+        """Keck-like slews (KPF's ``[slew]`` table: 0.6 deg/s, cable wrap at 270 deg, after
+        TTP's Keck1; 120 s settle assumed)."""
+        return cls.from_instrument("kpf", readout_s=readout_s)
 
     def slew_s(self, alt1_deg, az1_deg, alt2_deg, az2_deg):
         """Slew time (s) between two alt/az positions (arrays broadcast), without settle."""
-        daz = np.abs(np.asarray(az1_deg) - np.asarray(az2_deg)) % 360.0
-        daz = np.minimum(daz, 360.0 - daz)
+        az1, az2 = np.asarray(az1_deg, dtype=float), np.asarray(az2_deg, dtype=float)
+        if self.az_wrap_deg is None:
+            daz = np.abs(az1 - az2) % 360.0
+            daz = np.minimum(daz, 360.0 - daz)
+        else:  # azimuth measured from the wrap limit: the mount never passes through it
+            daz = np.abs((az1 - self.az_wrap_deg) % 360.0 - (az2 - self.az_wrap_deg) % 360.0)
         dalt = np.abs(np.asarray(alt1_deg) - np.asarray(alt2_deg))
         return np.maximum(daz / self.slew_rate_az_deg_s, dalt / self.slew_rate_alt_deg_s)
+
+    def max_slew_s(self) -> float:
+        """The longest slew possible: half a turn in azimuth (a whole one with a cable wrap) or
+        90 deg in elevation, whichever takes longer."""
+        turn = 180.0 if self.az_wrap_deg is None else 360.0
+        return max(turn / self.slew_rate_az_deg_s, 90.0 / self.slew_rate_alt_deg_s)
 
 
 def _as_1d(values, n, name, dtype=float):

@@ -1,0 +1,141 @@
+"""Sequence-dependent slews: the bounds are valid and the optimiser exact, against an
+independent brute force on small real nights; cable-wrap slews; the phases' timing.
+
+Geometry is real (astropy altitudes and azimuths of random positions at Kitt Peak); the
+contamination field is SYNTHETIC TEST INPUT (skyaware_sched.queue.testing), not a prediction.
+The brute force below re-derives the rule from the problem's alt/az arrays with its own code:
+the gap between two visits must hold settle + the slower axis' slew, evaluated at the end of
+the first visit and at the start of the next (the larger), as the checker states it.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+import skyaware_sched  # noqa: F401  (offline astropy)
+from skyaware_sched.queue import (Budget, Overheads, check_result, lp_bound, solve_cpsat,
+                                  solve_greedy)
+from skyaware_sched.queue.testing import real_night_problem, visible_random_sky
+
+SLOW = Overheads(slew_rate_az_deg_s=0.08, slew_rate_alt_deg_s=0.05, settle_s=120.0)
+SLOW_WRAP = Overheads(slew_rate_az_deg_s=0.1, slew_rate_alt_deg_s=0.1, settle_s=60.0,
+                      az_wrap_deg=270.0)
+
+
+def small_night(seed, overheads, n=7):
+    """n single-visit targets over 3 h of a real night in 5-minute slots (the n of 3n random
+    positions observable longest then), slews slow enough that transitions range over several
+    slots."""
+    coords = visible_random_sky(3 * n, seed)
+    rng = np.random.default_rng(seed)
+    problem, _ = real_night_problem(
+        coords, [f"S{i}" for i in range(3 * n)],
+        priority=rng.integers(1, 6, 3 * n).astype(float),
+        exptime_s=rng.choice([1200.0, 1800.0, 2400.0], 3 * n), slot_s=300.0,
+        overheads=overheads, contamination_seed=seed, budget=Budget(per_exposure_ms=0.3))
+    first = 24  # 3 h from 2 h after the start of the night: the brute force stays small
+    keep = slice(first, first + 36)
+    best = np.argsort(-problem.observable[:, keep].sum(axis=1), kind="stable")[:n]
+    problem = problem.subset(np.sort(best))
+    problem.observable = problem.observable[:, keep].copy()
+    for name in ("contamination_ms", "airmass", "alt_deg", "az_deg"):
+        setattr(problem, name, getattr(problem, name)[:, keep].copy())
+    problem.start = problem.slot_time(first)
+    problem.coords = None  # the checker then uses the same alt/az arrays as the brute force
+    return problem
+
+
+def _slew_s(problem, a, b, slot):
+    ov = problem.overheads
+    az1, az2 = problem.az_deg[a, slot], problem.az_deg[b, slot]
+    if ov.az_wrap_deg is None:
+        daz = abs(az1 - az2) % 360.0
+        daz = min(daz, 360.0 - daz)
+    else:  # unroll both azimuths from the wrap limit; the mount never crosses it
+        daz = abs((az1 - ov.az_wrap_deg) % 360.0 - (az2 - ov.az_wrap_deg) % 360.0)
+    dalt = abs(problem.alt_deg[a, slot] - problem.alt_deg[b, slot])
+    return max(daz / ov.slew_rate_az_deg_s, dalt / ov.slew_rate_alt_deg_s)
+
+
+def brute_force(problem):
+    """Exact optimum over every order and every start (single visits, one exposure each)."""
+    n, m = problem.observable.shape
+    ov = problem.overheads
+    length = [math.ceil(e / problem.slot_s - 1e-9) for e in problem.exptime_s]
+    slews = ov.sequence_dependent
+    first = math.ceil((ov.settle_s if slews else ov.acquisition_s) / problem.slot_s - 1e-9)
+    ok = problem.observable & (problem.contamination_ms <= problem.budget.per_exposure_ms)
+
+    @lru_cache(maxsize=None)
+    def best(last, end, used):
+        value = 0.0
+        for b in range(n):
+            if used >> b & 1:
+                continue
+            for s in range(first if last < 0 else end, m - length[b] + 1):
+                if not ok[b, s]:
+                    continue
+                if last >= 0:
+                    need = (ov.settle_s + max(_slew_s(problem, last, b, end),
+                                              _slew_s(problem, last, b, s))
+                            if slews else ov.acquisition_s)
+                    if (s - end) * problem.slot_s < need - 1e-6:
+                        continue
+                value = max(value, problem.priority[b] + best(b, s + length[b], used | 1 << b))
+        return value
+
+    return best(-1, 0, 0)
+
+
+@pytest.mark.parametrize("seed, overheads", [(11, SLOW), (12, SLOW), (16, SLOW_WRAP),
+                                             (17, SLOW_WRAP), (20, SLOW_WRAP)])
+def test_bounds_and_optimum_against_brute_force(seed, overheads):
+    problem = small_night(seed, overheads)
+    assert problem.observable.any(axis=1).sum() >= 4  # a real choice to make
+    optimum = brute_force(problem)
+    result = solve_cpsat(problem, time_limit_s=20.0)
+    assert check_result(result) == []
+    assert result.solver.science <= optimum + 1e-9  # valid schedules only
+    assert result.solver.science_bound >= optimum - 1e-9  # the relaxation bounds the optimum
+    assert lp_bound(problem)["bound"] >= optimum - 1e-6
+    assert result.solver.status == "OPTIMAL"
+    assert result.solver.science == pytest.approx(optimum)
+    assert solve_greedy(problem).solver.science <= optimum + 1e-9
+
+
+def test_slews_bite_in_the_small_nights():
+    """The brute-force cases are not trivial: the slews cost science in most of them."""
+    for seed, overheads in [(11, SLOW), (12, SLOW), (16, SLOW_WRAP), (17, SLOW_WRAP)]:
+        problem = small_night(seed, overheads)
+        settle_only = problem.subset(np.arange(problem.n_targets))
+        settle_only.overheads = Overheads.fixed(overheads.settle_s)
+        assert brute_force(problem) < brute_force(settle_only)
+
+
+def test_cable_wrap_goes_the_long_way():
+    ov = Overheads.keck_like()
+    assert ov.az_wrap_deg == 270.0
+    # 260 -> 280 deg crosses the wrap: 340 deg the other way round, at 0.6 deg/s
+    assert ov.slew_s(45.0, 260.0, 45.0, 280.0) == pytest.approx(340.0 / 0.6)
+    assert ov.slew_s(45.0, 280.0, 45.0, 300.0) == pytest.approx(20.0 / 0.6)
+    free = Overheads.wiyn_like()
+    assert free.az_wrap_deg is None
+    assert free.slew_s(45.0, 350.0, 45.0, 10.0) == pytest.approx(20.0)  # short way, 1 deg/s
+
+
+def test_slew_models_come_from_the_instrument_files():
+    from skyaware_sched.instruments import load_instrument
+
+    kpf, neid = load_instrument("kpf").slew, load_instrument("neid-hr").slew
+    keck, wiyn = Overheads.keck_like(), Overheads.wiyn_like()
+    assert (keck.slew_rate_az_deg_s, keck.settle_s, keck.az_wrap_deg) == (
+        kpf.az_rate_deg_s, kpf.settle_s, kpf.az_wrap_deg)
+    assert (wiyn.slew_rate_alt_deg_s, wiyn.settle_s) == (neid.alt_rate_deg_s, neid.settle_s)
+    assert "TTP" in kpf.source
+    from skyaware_sched.errors import InputError
+
+    with pytest.raises(InputError):
+        Overheads.from_instrument("espresso")  # no [slew] table: said, not guessed
