@@ -22,6 +22,7 @@ from astropy.coordinates import AltAz, SkyCoord
 from astropy.time import Time
 
 from ..errors import InputError
+from ..instruments import load_instrument
 
 @dataclass(frozen=True)
 class Budget:
@@ -113,8 +114,6 @@ class Overheads:
     def from_instrument(cls, instrument, readout_s: float = 0.0) -> "Overheads":
         """Sequence-dependent slews from an instrument's ``[slew]`` table (a packaged id such as
         ``"neid-hr"``, a TOML path or an Instrument)."""
-        from ..instruments import load_instrument
-
         inst = load_instrument(instrument)
         if inst.slew is None:
             raise InputError(f"instrument {inst.id!r} has no [slew] table (telescope slew "
