@@ -1,20 +1,29 @@
 """Benchmark of the night-queue optimiser (prints figures; not part of the test suite).
 
-200 targets drawn at random (seeded) over the sky visible from Kitt Peak on the night that
-begins 2027-03-15 (local), 1-minute slots over the dark time (Sun below -12 deg), real
-altitude windows from astropy (altitude >= 30 deg, airmass <= 2, Moon separation >= 30 deg),
-TTP-like requests (priority 1-10, exposures of 5-20 min, 1-2 exposures a visit, 1-2 visits
-2 h apart) and a SYNTHETIC contamination field (skyaware_sched.queue.testing; not a
-prediction) against the 0.10 m/s per-exposure budget.
+Synthetic nights: n targets (100 and 200) drawn at random (seeded) over the sky visible from
+Kitt Peak on the night that begins 2027-03-15 (local), 1-minute slots over the dark time (Sun
+below -12 deg), real altitude windows from astropy (altitude >= 30 deg, airmass <= 2, Moon
+separation >= 30 deg), TTP-like requests (priority 1-10, exposures of 5-20 min, 1-2 exposures
+a visit, 1-2 visits 2 h apart) and a SYNTHETIC contamination field (skyaware_sched.queue.testing;
+not a prediction) against the 0.10 m/s per-exposure budget. Three overhead models: a fixed
+180 s acquisition per visit, WIYN-like slews (NEID's [slew] table: 1 deg/s per axis, 120 s
+settle) and Keck-like slews (KPF's: 0.6 deg/s, cable wrap at 270 deg, 120 s settle). Each
+night goes to CP-SAT (30 s), the greedy baselines and astroplan's PriorityScheduler; gaps are
+against the best bound we have (CP-SAT's proven bound: with slews, the relaxation's) and
+against the independent LP bound (bound.py, full resolution). Then the scale case (500
+targets, 60 s) and the same night with CP-SAT's default portfolio (the speed baseline of
+this run).
 
-Scenarios: fixed 180 s acquisition per visit (CP-SAT 30 s), and sequence-dependent slews
-(WIYN-like: 1 deg/s per axis + 120 s settle; CP-SAT pairwise 30 s and 120 s, AddCircuit
-30 s), each beside the greedy
-baselines and astroplan's PriorityScheduler on the same problem. Gaps are against CP-SAT's
-own proven bound and against the independent LP bound (bound.py, full resolution).
+Real forecast: a program drawn like a real one (``program_targets``): the 43 bright RV stars
+of the demo list (V 3.6-6.6, real positions and RVs) as Earth-twin candidates, priority
+6-10, a third of them twice 2 h apart, plus 57 fainter follow-up targets at seeded random
+positions visible that night, V uniform in 8-12, RV uniform in +/-50 km/s, priority 1-5,
+spectral types G2V/K2V/K6V/M2V at random; NEID HR, no correction, 10 cm/s, WIYN-like slews,
+through ``skyaware_sched.nightly.plan_night`` on a bright-Moon night (2027-04-18, 92% lit)
+and a dark one (2027-04-06).
 
-    python bench/bench_queue.py            # ~6 min on 2 cores
-    python bench/bench_queue.py --quick    # 10 s limits, no time-indexed run
+    python bench/bench_queue.py            # ~15 min on 2 cores
+    python bench/bench_queue.py --quick    # 10 s limits, 100 targets, no LP bound
 """
 from __future__ import annotations
 
@@ -22,143 +31,197 @@ import argparse
 import os
 import time
 
+import astropy.units as u
 import numpy as np
+import pandas as pd
 
 import skyaware_sched  # noqa: F401  (offline astropy)
+from skyaware_sched.nightly import plan_night
 from skyaware_sched.queue import (Overheads, check_result, lp_bound, solve_astroplan,
                                   solve_cpsat, solve_greedy)
 from skyaware_sched.queue import testing
 from skyaware_sched.sites import load_site
+from skyaware_sched.targets import build_targets, demo_targets
+
+MODELS = {"fixed": ("fixed overhead (180 s acquisition per visit)", Overheads.fixed(180.0)),
+          "wiyn": ("WIYN-like slews (1 deg/s per axis, 120 s settle)", Overheads.wiyn_like()),
+          "keck": ("Keck-like slews (0.6 deg/s, cable wrap at 270 deg, 120 s settle)",
+                   Overheads.keck_like())}
+COLUMNS = ["method", "status", "visits", "exposures", "priority_sum", "bound", "gap_bound",
+           "gap_lp", "over_budget", "violations", "night_used", "phase1_s", "phase2_s",
+           "wall_s"]
 
 
-def build(n, seed, night, overheads, contamination_scale):
+def synthetic_night(n, seed, night, overheads, contamination_scale_ms):
+    """The benchmark's synthetic night (see the module docstring)."""
     coords = testing.visible_random_sky(n, seed, local_date=night)
     rng = np.random.default_rng(seed)
     priority = rng.integers(1, 11, n).astype(float)
     exptime = rng.choice([300.0, 600.0, 900.0, 1200.0], n)
     n_exp = rng.integers(1, 3, n)
     visits = rng.choice([1, 1, 2], n)
-    original = testing.synthetic_contamination
-
-    def scaled(geo, seed=0):
-        return original(geo, seed, scale_ms=contamination_scale)
-
-    testing.synthetic_contamination = scaled
-    try:
-        problem, _ = testing.real_night_problem(
-            coords, [f"R{i:03d}" for i in range(n)], local_date=night, priority=priority,
-            exptime_s=exptime, exposures_per_visit=n_exp, visits=visits, min_spacing_h=2.0,
-            overheads=overheads, contamination_seed=seed)
-    finally:
-        testing.synthetic_contamination = original
+    problem, _ = testing.real_night_problem(
+        coords, [f"R{i:03d}" for i in range(n)], local_date=night, priority=priority,
+        exptime_s=exptime, exposures_per_visit=n_exp, visits=visits, min_spacing_h=2.0,
+        overheads=overheads, contamination_seed=seed,
+        contamination_scale_ms=contamination_scale_ms)
     return problem
 
 
-def row(name, result, lp):
+def program_targets(seed: int, night: str, n_faint: int = 57):
+    """A program list drawn like a real one (module docstring), reproducible with ``seed``."""
+    rng = np.random.default_rng(seed)
+    bright = demo_targets().table
+    n_bright = len(bright)
+    rows = pd.DataFrame({
+        "name": bright["name"], "ra": bright["ra"], "dec": bright["dec"],
+        "vmag": bright["vmag"], "pmra": bright["pmra"], "pmdec": bright["pmdec"],
+        "parallax": bright["parallax"], "rv_kms": bright["rv_kms"], "epoch": bright["epoch"],
+        "exptime_s": 1200.0, "priority": rng.integers(6, 11, n_bright).astype(float),
+        "visits": rng.choice([1, 1, 2], n_bright), "min_separation_h": 2.0,
+        "sptype": bright["sptype"]})
+    coords = testing.visible_random_sky(n_faint, seed, local_date=night)
+    faint = pd.DataFrame({
+        "name": [f"F{i:02d}" for i in range(n_faint)], "ra": coords.ra.deg,
+        "dec": coords.dec.deg, "vmag": rng.uniform(8.0, 12.0, n_faint),
+        "pmra": 0.0, "pmdec": 0.0, "parallax": np.nan,
+        "rv_kms": rng.uniform(-50.0, 50.0, n_faint), "epoch": 2016.0, "exptime_s": 1200.0,
+        "priority": rng.integers(1, 6, n_faint).astype(float), "visits": 1,
+        "min_separation_h": 0.0,
+        "sptype": rng.choice(["G2V", "K2V", "K6V", "M2V"], n_faint)})
+    table = pd.concat([rows, faint], ignore_index=True)
+    text = table.astype(str).replace({"nan": ""})
+    return build_targets(text, {}, f"program drawn with seed {seed}")
+
+
+def row(name, result, lp=float("nan")):
     m, r = result.metrics, result.solver
-    violations = len(check_result(result))
     bound = r.science_bound
     gap = (bound - r.science) / bound if np.isfinite(bound) and bound > 0 else float("nan")
     return {"method": name, "status": r.status.split(" ")[0], "visits": m["visits"],
             "exposures": m["exposures"], "priority_sum": m["priority_sum"],
             "bound": bound, "gap_bound": gap,
             "gap_lp": (lp - r.science) / lp if lp > 0 else float("nan"),
-            "over_budget": m["over_budget_exposures"], "violations": violations,
+            "over_budget": m["over_budget_exposures"], "violations": len(check_result(result)),
             "night_used": m["night_fraction_used"],
-            "phase1_s": r.details.get("phase1_s", float("nan")), "wall_s": r.wall_s}
+            "phase1_s": r.details.get("phase1_s", float("nan")),
+            "phase2_s": r.details.get("phase2_s", float("nan")), "wall_s": r.wall_s}
 
 
-def show(title, rows):
+def show(title, rows, columns=COLUMNS):
     print(f"\n### {title}\n")
-    cols = ["method", "status", "visits", "exposures", "priority_sum", "bound", "gap_bound",
-            "gap_lp", "over_budget", "violations", "night_used", "phase1_s", "wall_s"]
-    print("| " + " | ".join(cols) + " |")
-    print("|" + "---|" * len(cols))
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "---|" * len(columns))
     for r in rows:
         cells = []
-        for c in cols:
+        for c in columns:
             v = r[c]
             if isinstance(v, float):
-                if c in ("gap_bound", "gap_lp", "night_used"):
+                if c.startswith("gap") or c == "night_used":
                     cells.append("-" if not np.isfinite(v) else f"{100 * v:.2f}%")
-                elif c in ("wall_s", "phase1_s"):
+                elif c.endswith("_s"):
                     cells.append("-" if not np.isfinite(v) else f"{v:.1f}")
                 else:
                     cells.append("-" if not np.isfinite(v) else f"{v:g}")
             else:
                 cells.append(str(v))
-        print("| " + " | ".join(cells) + " |")
+        print("| " + " | ".join(cells) + " |", flush=True)
+
+
+def kernel_line(result):
+    d = result.solver.details
+    if "bound_s" not in d:
+        return ""
+    rounds = ", ".join(f"{k['targets']} targets -> {k['priority_sum']:g} ({k['at_s']:.1f} s)"
+                       for k in d.get("kernel_rounds", []))
+    return (f"  relaxation: {d['relaxation_priority_sum']:g}, bound proven "
+            f"{d['bound_status'] == 'OPTIMAL'} at {d['bound_s']:.1f} s; kernel rounds: "
+            f"{rounds or 'none (the relaxation kept every slew)'}; tie-break "
+            f"{d.get('tie_break_status')} in {d.get('tie_break_s', 0):.1f} s")
+
+
+def bench_night(n, model, args, observer, limit, with_lp):
+    title, overheads = MODELS[model]
+    problem = synthetic_night(n, args.seed, args.night, overheads, args.contamination_scale)
+    lp = lp_bound(problem) if with_lp else {"bound": float("nan"), "wall_s": float("nan")}
+    t0 = time.perf_counter()
+    result = solve_cpsat(problem, time_limit_s=limit, num_workers=args.workers, seed=0)
+    rows = [row(f"CP-SAT {limit:g} s", result, lp["bound"])]
+    rows.append(row("greedy priority-first", solve_greedy(problem), lp["bound"]))
+    rows.append(row("greedy dispatch", solve_greedy(problem, rule="dispatch"), lp["bound"]))
+    rows.append(row("astroplan PriorityScheduler", solve_astroplan(problem, observer),
+                    lp["bound"]))
+    show(f"{n} targets, {title}; LP bound {lp['bound']:.2f} ({lp['wall_s']:.1f} s), "
+         f"{int(problem.visits.sum())} visits requested, load {os.getloadavg()[0]:.1f}", rows)
+    print(kernel_line(result))
+    return time.perf_counter() - t0
+
+
+def bench_real(args, limit):
+    targets = program_targets(args.seed, "2027-04-18")
+    print(f"\nReal forecast: {len(targets)} targets, V {np.nanmin(targets.vmag):.1f}-"
+          f"{np.nanmax(targets.vmag):.1f} (NEID HR, method none, 10 cm/s, WIYN-like slews)")
+    for night, label in (("2027-04-18", "bright Moon"), ("2027-04-06", "dark")):
+        plan = plan_night(targets, night, instrument="neid-hr", budget=10 * u.cm / u.s,
+                          time_limit_s=limit, num_workers=args.workers, slews=True)
+        rows = [row(f"CP-SAT {limit:g} s", plan.result)]
+        rows += [row({"greedy": "greedy (same forecast)",
+                      "astroplan": "astroplan PriorityScheduler (Moon > 30 deg)"}[k], v)
+                 for k, v in plan.baselines.items()]
+        show(f"{night} ({label}): forecast {plan.forecast_s:.1f} s, load "
+             f"{os.getloadavg()[0]:.1f}", rows)
+        print(kernel_line(plan.result))
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--targets", type=int, default=200)
+    ap.add_argument("--sizes", default="100,200")
+    ap.add_argument("--models", default="fixed,wiyn,keck")
     ap.add_argument("--seed", type=int, default=2027)
     ap.add_argument("--night", default="2027-03-15")
     ap.add_argument("--contamination-scale", type=float, default=0.03,
                     help="scale of the synthetic contamination field, m/s")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scale", type=int, default=500, help="targets of the scale case (0: skip)")
+    ap.add_argument("--no-real", action="store_true", help="skip the real-forecast case")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
-    short = 10.0 if args.quick else 30.0
-    long = 20.0 if args.quick else 120.0
+    limit = 10.0 if args.quick else 30.0
+    sizes = [100] if args.quick else [int(s) for s in args.sizes.split(",")]
     t_start = time.perf_counter()
     print(f"cores: {os.cpu_count()}, load average at start: {os.getloadavg()}")
     observer = load_site("kpno").observer()
-
-    fixed = build(args.targets, args.seed, args.night, Overheads.fixed(180.0),
-                  args.contamination_scale)
-    up = fixed.visit_start_ok(budget=False).any(axis=1)
-    ok = fixed.visit_start_ok(budget=True).any(axis=1)
-    print(f"night {args.night}: {fixed.start.isot} + {fixed.n_slots} min; {args.targets} "
-          f"targets, {int(up.sum())} observable for a whole visit, {int(ok.sum())} of them "
-          f"under budget somewhere; {int(fixed.visits.sum())} visits requested")
-
-    lp = lp_bound(fixed)
-    print(f"LP bound (fixed overhead, full resolution): {lp['bound']:.2f} in {lp['wall_s']:.1f} s")
-    rows = [row(f"CP-SAT compact {short:g} s", solve_cpsat(fixed, time_limit_s=short,
-                                                           num_workers=args.workers), lp["bound"])]
-    if not args.quick:
-        rows.append(row(f"CP-SAT default portfolio {short:g} s",
-                        solve_cpsat(fixed, time_limit_s=short, num_workers=args.workers,
-                                    subsolvers=None), lp["bound"]))
-        rows.append(row(f"CP-SAT time-indexed {short:g} s",
-                        solve_cpsat(fixed, time_limit_s=short, num_workers=args.workers,
-                                    formulation="time-indexed"), lp["bound"]))
-    rows.append(row("greedy priority-first", solve_greedy(fixed), lp["bound"]))
-    rows.append(row("greedy dispatch", solve_greedy(fixed, rule="dispatch"), lp["bound"]))
-    rows.append(row("astroplan PriorityScheduler", solve_astroplan(fixed, observer),
-                    lp["bound"]))
-    show("Fixed overhead (180 s acquisition per visit)", rows)
-
-    slews = build(args.targets, args.seed, args.night, Overheads.wiyn_like(),
-                  args.contamination_scale)
-    lp2 = lp_bound(slews)
-    print(f"\nLP bound (slews relaxed to the least transition into each target): "
-          f"{lp2['bound']:.2f} in {lp2['wall_s']:.1f} s")
-    rows = []
-    for limit, formulation in ((short, "pairwise"), (long, "pairwise"), (short, "circuit")):
-        result = solve_cpsat(slews, time_limit_s=limit, num_workers=args.workers,
-                             slews=formulation)
-        d = result.solver.details
-        rows.append(row(f"CP-SAT {d.get('slew_formulation')} {limit:g} s", result, lp2["bound"]))
-        print(f"  {formulation} {limit:g} s: warm start (fixed "
-              f"{d.get('warm_start_acquisition_s', 0):g} s acquisition) priority sum "
-              f"{d.get('warm_start_priority_sum')}, {d.get('slew_pairs')} pairs, "
-              f"{d.get('arcs')} arcs")
-    rows.append(row("greedy priority-first", solve_greedy(slews), lp2["bound"]))
-    rows.append(row("greedy dispatch", solve_greedy(slews, rule="dispatch"), lp2["bound"]))
-    rows.append(row("astroplan PriorityScheduler", solve_astroplan(slews, observer),
-                    lp2["bound"]))
-    show("Sequence-dependent slews (1 deg/s per axis, 120 s settle)", rows)
+    for n in sizes:
+        for model in args.models.split(","):
+            bench_night(n, model, args, observer, limit, with_lp=not args.quick)
+    if args.scale:
+        rows = []
+        for model in ("fixed", "wiyn"):
+            problem = synthetic_night(args.scale, args.seed, args.night, MODELS[model][1],
+                                      args.contamination_scale)
+            result = solve_cpsat(problem, time_limit_s=2 * limit, num_workers=args.workers)
+            rows.append(row(f"{model} CP-SAT {2 * limit:g} s", result))
+            rows.append(row(f"{model} greedy priority-first", solve_greedy(problem)))
+        show(f"scale: {args.scale} targets on one night, load {os.getloadavg()[0]:.1f}", rows)
+    # the speed baseline of this run: CP-SAT's own default portfolio on the fixed night
+    problem = synthetic_night(max(sizes), args.seed, args.night, MODELS["fixed"][1],
+                              args.contamination_scale)
+    base = solve_cpsat(problem, time_limit_s=limit, num_workers=args.workers, subsolvers=None)
+    ours = solve_cpsat(problem, time_limit_s=limit, num_workers=args.workers)
+    show(f"speed baseline: {max(sizes)} targets, fixed overhead, same run",
+         [row(f"CP-SAT default portfolio {limit:g} s", base),
+          row(f"CP-SAT {limit:g} s (ours)", ours)])
+    if not args.no_real:
+        bench_real(args, limit)
     print(f"\ntotal {time.perf_counter() - t_start:.0f} s; load average at end: "
           f"{os.getloadavg()}")
-    print("columns: bound = CP-SAT's proven bound on the priority sum; gap_bound, gap_lp = "
-          "(bound - priority_sum) / bound for CP-SAT's bound and the LP bound; over_budget = "
-          "exposures predicted over 0.10 m/s (synthetic field); violations = independent "
-          "checker findings (budget, windows, overheads, spacing); night_used = shutter-open "
-          "fraction of the dark time; phase1_s = when CP-SAT's phase 1 (priority sum) ended, "
-          "proven or at its share of the limit; wall_s includes the tie-break phase.")
+    print("columns: bound = the best proven bound on the priority sum (CP-SAT's; with slews "
+          "the relaxation's); gap_bound, gap_lp = (bound - priority_sum) / bound for it and "
+          "for the independent LP bound; over_budget = exposures predicted over 0.10 m/s; "
+          "violations = independent checker findings (budget, windows, overheads with astropy "
+          "slews, spacing); night_used = shutter-open fraction of the dark time; phase1_s = "
+          "when CP-SAT's science phase ended (proven or at its share of the limit), phase2_s = "
+          "the tie-break phase; wall_s includes both.")
 
 
 if __name__ == "__main__":

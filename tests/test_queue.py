@@ -89,7 +89,7 @@ def test_slew_model_solution_is_valid():
     assert result.solver.science <= lp_bound(problem)["bound"] + 1e-6
     details = result.solver.details
     assert details["bound_s"] <= details["phase1_s"] <= result.solver.wall_s
-    assert details["slew_pairs"] > 0 and details["kernel_rounds"] or details["bound_status"]
+    assert details["bound_status"] in ("OPTIMAL", "FEASIBLE")
     # slews cost time: never more science than with only the settle time between visits
     settle_only = problem.subset(np.arange(problem.n_targets))
     settle_only.overheads = Overheads.fixed(problem.overheads.settle_s)
@@ -336,3 +336,29 @@ def test_bad_input_raises_input_error():
         Budget(per_exposure_ms=-1)
     with pytest.raises(InputError):
         Overheads(slew_rate_az_deg_s=1.0)
+
+
+def test_stops_when_proven_and_reports_its_phases():
+    # a 60-target night whose science phase is proven in about a second: the tie-break phase
+    # may take at most its share of the limit, so the call ends well before the limit
+    problem = random_night(n=60, seed=5)
+    limit, share = 20.0, 0.2
+    result = solve_cpsat(problem, time_limit_s=limit, tie_break_share=share)
+    d = result.solver.details
+    assert result.solver.status == "OPTIMAL"
+    assert d["phase1_s"] + d["phase2_s"] == pytest.approx(result.solver.wall_s, abs=0.5)
+    assert d["phase2_s"] <= share * limit + 1.0
+    assert result.solver.wall_s <= d["phase1_s"] + share * limit + 1.0 < limit
+    assert d["tie_break_status"] in ("OPTIMAL", "FEASIBLE", "UNKNOWN")  # UNKNOWN: slid only
+    assert check_result(result) == []
+
+
+def test_slews_deterministic_with_a_work_limit():
+    problem = random_night(n=30, seed=3, slews=True)
+    runs = [solve_cpsat(problem, time_limit_s=None, num_workers=2, seed=3,
+                        deterministic_time=2.0) for _ in range(2)]
+    assert runs[0].visits == runs[1].visits
+    assert runs[0].solver.details["kernel_rounds"] == [
+        {**k, "at_s": runs[0].solver.details["kernel_rounds"][i]["at_s"]}
+        for i, k in enumerate(runs[1].solver.details["kernel_rounds"])]
+    assert check_result(runs[0]) == []

@@ -197,13 +197,15 @@ class CompactModel:
 
     # ---------------------------------------------------------------- solve
     def solve(self, *, time_limit_s, num_workers, seed, deterministic_time, log,
-              subsolvers, gap_limit=0.0):
-        """Run CP-SAT. Returns (solver, status, visits or None)."""
+              subsolvers, gap_limit=0.0, light_presolve=None):
+        """Run CP-SAT. Returns (solver, status, visits or None). Presolve probing is off for
+        the slew models and the tie-break (``light_presolve``, default: with slews)."""
         solver = cp_model.CpSolver()
-        slews = self.problem.overheads.sequence_dependent
+        if light_presolve is None:
+            light_presolve = self.problem.overheads.sequence_dependent
         set_params(solver, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
-                   deterministic_time=deterministic_time, log=log, light_presolve=slews,
-                   subsolvers=subsolvers, gap_limit=gap_limit)
+                   deterministic_time=deterministic_time, log=log,
+                   light_presolve=light_presolve, subsolvers=subsolvers, gap_limit=gap_limit)
         status = solver.solve(self.model)
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             return solver, status, None

@@ -12,8 +12,9 @@ deterministic work units for reproducible runs):
      relaxation's schedule also keeps every real slew it is optimal and we are done.
      (b) the SEARCH, a kernel search on the exact model (time-local slews between every pair
      of visits, :class:`.compact.CompactModel`): the first kernel is the targets of the
-     relaxation's schedule (hinted with it), each next kernel adds the unused targets of
-     highest priority per slot, hinted with the best valid schedule so far; every round
+     relaxation's schedule, hinted with that schedule (CP-SAT repairs its broken slews);
+     each next kernel adds the unused targets of highest priority per slot and is hinted with
+     the best valid schedule so far; every round
      carries ``science <= bound``, so reaching the bound proves the optimum and stops.
 2. the tie-break: keep that science, minimise the tie-break cost (lower contamination, lower
    airmass). It stops when proven or after ``tie_break_share`` of the time limit.
@@ -74,7 +75,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                 deterministic_time: float | None = None, stride: int = 1,
                 cliques: bool = True, hint: bool = True, log: bool = False,
                 formulation: str = "compact", tie_break_share: float = 0.2,
-                bound_share: float = 0.3, kernel_rounds: int = 4,
+                bound_share: float = 0.3, kernel_rounds: int = 2,
                 subsolvers: tuple | None = SUBSOLVERS) -> QueueResult:
     """Optimise the night with CP-SAT (see the module docstring).
 
@@ -164,7 +165,7 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
         relax.hint(greedy)
     wall, det = clock.until(min(bound_share, science_end))
     solver, code, relaxed = relax.solve(time_limit_s=wall, deterministic_time=det,
-                                        subsolvers=subsolvers, **run)
+                                        subsolvers=subsolvers, light_presolve=False, **run)
     clock.charge(solver)
     bound = float(solver.best_objective_bound) if relaxed is not None else float("nan")
     phase = {"bound_s": clock.elapsed(), "bound_status": solver.status_name(code),
@@ -177,12 +178,12 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
     proven = code == cp_model.OPTIMAL and not gap_violations(prep, relaxed)
     rounds = []
     final = None
-    kernel = {t for t, _ in relaxed} | {t for t, _ in best}
+    kernel = {t for t, _ in relaxed}
     if proven:  # the relaxation's optimum keeps every real slew: it is the optimum
         best = relaxed
     order = _kernel_order(problem, prep, kernel)
-    bucket = max(10, len(order) // 8)
-    hint_visits = relaxed
+    bucket = int(np.clip(len(order) // 8, 10, 25))  # a kernel grows by 10-25 targets a round
+    hint_visits = relaxed  # round 0 repairs the relaxation's schedule; later rounds the best
     for r in range(kernel_rounds):
         if proven or not clock.left(science_end):
             break
@@ -252,7 +253,7 @@ def _tie_break(problem, prep, model, visits, objective, clock, run, details, *, 
         model.minimise_tie_break(int(round(objective)))
         wall, det = clock.until(1.0, cap=share)
         solver, code, found = model.solve(time_limit_s=wall, deterministic_time=det,
-                                          subsolvers=None, **run)
+                                          subsolvers=None, light_presolve=True, **run)
         clock.charge(solver)
         status = solver.status_name(code)
         if found is not None and _tie_total(prep, found) <= cost and not gap_violations(

@@ -65,40 +65,53 @@ class Prepared:
         return int(self.lead_in_repeat[t] if visit > 0 else self.lead_in[t])
 
 
-def slew_gap_table(problem: QueueProblem, active: np.ndarray) -> tuple[np.ndarray, int]:
-    """(gap_table int8 (n_slots, n, n), max_gap) for sequence-dependent slews.
+def slew_gap_table(problem: QueueProblem, allowed: np.ndarray
+                   ) -> tuple[np.ndarray, int, np.ndarray]:
+    """(gap_table int8 (n_slots, n, n), max_gap, least (n, n)) for sequence-dependent slews.
 
     ``need(tau) = ceil((settle + slew_ab(tau)) / slot)`` is the gap the slew at slot tau alone
     asks for; a gap g before a start in s is valid when g >= need(s) and g >= need(s - g) (the
     checker's rule: the slew at the end of a and at the start of b). The table holds the least
-    g from which every larger gap is valid. Rows and columns of targets that are never
-    allowed (``~active``) are left at max_gap."""
+    g from which every larger gap is valid. ``least[a, b]`` is the smallest need(s) over b's
+    allowed starts: a lower bound on every valid gap a -> b (for the relaxation). Targets that
+    are never allowed keep max_gap."""
     ov = problem.overheads
     alt, az = problem.altaz()
     n, m = problem.observable.shape
     max_gap = int(problem.slots(ov.settle_s + ov.max_slew_s()))
     table = np.full((m, n, n), max_gap, dtype=np.int8)
-    idx = np.flatnonzero(active)
+    least = np.full((n, n), max_gap, dtype=int)
+    idx = np.flatnonzero(allowed.any(axis=1))
     settle = int(problem.slots(ov.settle_s))
+    # Overheads.slew_s, unrolled: azimuths reduced once (from the wrap limit if there is one)
+    turn = np.mod(az[idx] - (ov.az_wrap_deg or 0.0), 360.0)
+    alt_k = alt[idx]
     for a in idx:
-        slew = ov.slew_s(alt[a][None, :], az[a][None, :], alt[idx], az[idx])  # (k, m)
-        need = problem.slots(ov.settle_s + slew)
-        least = np.full(need.shape, max_gap, dtype=np.int16)
-        for g in range(max_gap - 1, -1, -1):
-            before = np.zeros_like(need) if g == 0 else np.concatenate(
-                [np.zeros((need.shape[0], g), dtype=need.dtype), need[:, : m - g]], axis=1)
-            ok = (g >= need) & (g >= before)
-            least = np.where(ok & (least == g + 1), g, least)
-        table[:, a, idx] = least.T
+        daz = np.abs(turn - turn[idx == a])  # (k, m)
+        if ov.az_wrap_deg is None:
+            np.minimum(daz, 360.0 - daz, out=daz)
+        daz /= ov.slew_rate_az_deg_s
+        slew = np.maximum(daz, np.abs(alt_k - alt[a]) / ov.slew_rate_alt_deg_s)
+        need = problem.slots(ov.settle_s + slew).astype(np.int8)
+        least[a, idx] = np.where(allowed[idx], need, max_gap).min(axis=1)
+        # h(s): the least g with need(s - g') <= g' for every g' in [g, max_gap)
+        h = np.full(need.shape, max_gap, dtype=np.int8)
+        for g in range(max_gap - 1, 0, -1):
+            ok = np.ones(need.shape, dtype=bool)
+            ok[:, g:] = need[:, : m - g] <= g
+            h[ok & (h == g + 1)] = g
+        h[(need <= 0) & (h == 1)] = 0
+        table[:, a, idx] = np.maximum(need, h).T
         table[:, a, a] = settle
-    return table, max_gap
+        least[a, a] = settle
+    return table, max_gap, least
 
 
-def relaxed_leads(problem: QueueProblem, allowed: np.ndarray, gap_table: np.ndarray | None,
-                  lead: int, max_gap: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def relaxed_leads(problem: QueueProblem, least: np.ndarray | None, lead: int, max_gap: int,
+                  active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(lead_in, lead_in_repeat, lead_out), see :class:`Prepared`.
 
-    With slews, lead_in[b] = the least gap before b from any other target at any allowed start
+    With slews, lead_in[b] = the least gap into b from any other target at any allowed start
     of b (the slew at b's start alone: a lower bound on every valid gap), lead_out[a] = the
     least of gap(a -> b) - lead_in[b] over the other targets b (the 'minimum in AND out'
     relaxation). A target whose visits may follow one another directly (spacing - visit
@@ -106,30 +119,20 @@ def relaxed_leads(problem: QueueProblem, allowed: np.ndarray, gap_table: np.ndar
     after itself. With a fixed overhead, lead_in = acquisition and lead_out = 0."""
     n = problem.n_targets
     repeats = (problem.visits > 1) & (problem.spacing_slots - problem.visit_slots < max_gap)
-    if gap_table is None or n == 0:
+    if least is None or n == 0:
         lead_in = np.full(n, lead, dtype=int)
         return lead_in, lead_in.copy(), np.zeros(n, dtype=int)
-    ov = problem.overheads
-    alt, az = problem.altaz()
-    settle = int(problem.slots(ov.settle_s))
-    active = np.flatnonzero(allowed.any(axis=1))
-    big = np.iinfo(np.int32).max
-    least_in = np.full(n, big)
-    need_at = {}
-    for b in active:
-        s = np.flatnonzero(allowed[b])
-        slew = ov.slew_s(alt[active][:, s], az[active][:, s], alt[b, s][None, :], az[b, s][None, :])
-        need = problem.slots(ov.settle_s + slew)  # (k, len(s)), a = active[k]
-        need[active == b] = big
-        need_at[b] = need.min(axis=1)  # least gap a -> b over b's starts, per a
-        least_in[b] = need.min() if need.size else big
-    lead_in = np.where(least_in < big, np.maximum(least_in, settle), lead).astype(int)
+    settle = int(problem.slots(problem.overheads.settle_s))
+    idx = np.flatnonzero(active)
+    others = least[np.ix_(idx, idx)].astype(float)
+    np.fill_diagonal(others, np.inf)
+    lead_in = np.full(n, lead, dtype=int)
+    if idx.size > 1:
+        lead_in[idx] = np.maximum(others.min(axis=0), settle).astype(int)
     lead_out = np.zeros(n, dtype=int)
-    for k, a in enumerate(active):
-        if repeats[a]:
-            continue  # a may follow itself after the settle time only
-        slack = [need_at[b][k] - lead_in[b] for b in active if b != a]
-        lead_out[a] = max(int(min(slack)), 0) if slack else 0
+    if idx.size > 1:
+        slack = (others - lead_in[idx][None, :]).min(axis=1)
+        lead_out[idx] = np.where(repeats[idx], 0, np.maximum(slack, 0)).astype(int)
     lead_in_repeat = np.where(repeats, np.minimum(lead_in, settle), lead_in).astype(int)
     return lead_in, lead_in_repeat, lead_out
 
@@ -158,9 +161,9 @@ def prepare(problem: QueueProblem) -> Prepared:
     n, m = problem.observable.shape
     lead = problem.lead_slots
     allowed = problem.visit_start_ok(budget=True)
-    gap_table, max_gap = None, lead
+    gap_table, max_gap, least = None, lead, None
     if problem.overheads.sequence_dependent and n:
-        gap_table, max_gap = slew_gap_table(problem, allowed.any(axis=1))
+        gap_table, max_gap, least = slew_gap_table(problem, allowed)
     vc = problem.visit_contamination() if n else np.zeros((0, m, 1))
     k = problem.exposures_per_visit
     mask = (np.arange(vc.shape[2])[None, :] < k[:, None])[:, None, :]
@@ -173,7 +176,8 @@ def prepare(problem: QueueProblem) -> Prepared:
     accumulated = np.where(mask, np.where(np.isfinite(vc), vc, 1e9), 0.0).sum(axis=2)
     if problem.contamination_ms is None:
         accumulated = np.zeros((n, m))
-    lead_in, lead_in_repeat, lead_out = relaxed_leads(problem, allowed, gap_table, lead, max_gap)
+    lead_in, lead_in_repeat, lead_out = relaxed_leads(problem, least, lead, max_gap,
+                                                      allowed.any(axis=1))
     return Prepared(allowed=allowed, lead=lead, gap_table=gap_table, max_gap=max_gap,
                     lead_in=lead_in, lead_in_repeat=lead_in_repeat, lead_out=lead_out,
                     visit_slots=problem.visit_slots, spacing_slots=problem.spacing_slots,

@@ -114,8 +114,10 @@ def real_night_problem(coords: SkyCoord, names, *, site="kpno", local_date="2027
                        priority=None, exptime_s=1200.0, exposures_per_visit=1, visits=1,
                        min_spacing_h=0.0, slot_s=60.0, budget: Budget | None = None,
                        overheads: Overheads | None = None, contamination_seed=0,
-                       keep_visible_only=False, min_alt_deg=None):
-    """A QueueProblem on a real night at a real site: real windows, synthetic contamination.
+                       contamination_scale_ms: float = 0.05, keep_visible_only=False,
+                       min_alt_deg=None):
+    """A QueueProblem on a real night at a real site: real windows, synthetic contamination
+    (:func:`synthetic_contamination` with ``contamination_scale_ms``).
 
     Returns (problem, geometry)."""
     site = load_site(site)
@@ -128,7 +130,8 @@ def real_night_problem(coords: SkyCoord, names, *, site="kpno", local_date="2027
     exp_slots = np.ceil((exptime_s + overheads.readout_s) / slot_s - 1e-9).astype(int)
     observable = standard_observability(
         geo, exp_slots, min_alt_deg=site.min_altitude_deg if min_alt_deg is None else min_alt_deg)
-    contamination = synthetic_contamination(geo, contamination_seed)
+    contamination = synthetic_contamination(geo, contamination_seed,
+                                            scale_ms=contamination_scale_ms)
     problem = QueueProblem(start=start, names=names,
                            priority=np.ones(n) if priority is None else priority,
                            exptime_s=exptime_s, observable=observable, slot_s=slot_s,
