@@ -7,7 +7,8 @@ separation >= 30 deg), TTP-like requests (priority 1-10, exposures of 5-20 min, 
 a visit, 1-2 visits 2 h apart) and a SYNTHETIC contamination field (skyaware_sched.queue.testing;
 not a prediction) against the 0.10 m/s per-exposure budget. Three overhead models: a fixed
 180 s acquisition per visit, WIYN-like slews (NEID's [slew] table: 1 deg/s per axis, 120 s
-settle) and Keck-like slews (KPF's: 0.6 deg/s, cable wrap at 270 deg, 120 s settle). Each
+settle) and Keck-like slews (KPF's: 0.85 / 0.65 deg/s, cable wrap at 270 deg, 15 s settle,
+47 s readout after every exposure). Each
 night goes to CP-SAT (30 s), the greedy baselines and astroplan's PriorityScheduler; gaps are
 against the best bound we have (CP-SAT's proven bound: with slews, the relaxation's) and
 against the independent LP bound (bound.py, full resolution). Then the scale case (500
@@ -45,7 +46,7 @@ from skyaware_sched.targets import build_targets, demo_targets
 
 MODELS = {"fixed": ("fixed overhead (180 s acquisition per visit)", Overheads.fixed(180.0)),
           "wiyn": ("WIYN-like slews (1 deg/s per axis, 120 s settle)", Overheads.wiyn_like()),
-          "keck": ("Keck-like slews (0.6 deg/s, cable wrap at 270 deg, 120 s settle)",
+          "keck": ("Keck-like slews (0.85/0.65 deg/s, wrap at 270 deg, 15 s settle, 47 s readout)",
                    Overheads.keck_like())}
 COLUMNS = ["method", "status", "visits", "exposures", "priority_sum", "bound", "gap_bound",
            "gap_lp", "over_budget", "violations", "night_used", "phase1_s", "phase2_s",
@@ -163,7 +164,8 @@ def bench_real(args, limit):
           f"{np.nanmax(targets.vmag):.1f} (NEID HR, method none, 10 cm/s, WIYN-like slews)")
     for night, label in (("2027-04-18", "bright Moon"), ("2027-04-06", "dark")):
         plan = plan_night(targets, night, instrument="neid-hr", budget=10 * u.cm / u.s,
-                          time_limit_s=limit, num_workers=args.workers, slews=True)
+                          time_limit_s=limit, num_workers=args.workers, slews=True,
+                          baselines=("greedy", "astroplan"))
         rows = [row(f"CP-SAT {limit:g} s", plan.result)]
         rows += [row({"greedy": "greedy (same forecast)",
                       "astroplan": "astroplan PriorityScheduler (Moon > 30 deg)"}[k], v)

@@ -118,9 +118,10 @@ def test_slews_bite_in_the_small_nights():
 def test_cable_wrap_goes_the_long_way():
     ov = Overheads.keck_like()
     assert ov.az_wrap_deg == 270.0
-    # 260 -> 280 deg crosses the wrap: 340 deg the other way round, at 0.6 deg/s
-    assert ov.slew_s(45.0, 260.0, 45.0, 280.0) == pytest.approx(340.0 / 0.6)
-    assert ov.slew_s(45.0, 280.0, 45.0, 300.0) == pytest.approx(20.0 / 0.6)
+    # 260 -> 280 deg crosses the wrap: 340 deg the other way round, at 0.85 deg/s in azimuth
+    assert ov.slew_s(45.0, 260.0, 45.0, 280.0) == pytest.approx(340.0 / 0.85)
+    assert ov.slew_s(45.0, 280.0, 45.0, 300.0) == pytest.approx(20.0 / 0.85)
+    assert ov.slew_s(30.0, 280.0, 70.0, 290.0) == pytest.approx(40.0 / 0.65)  # elevation
     free = Overheads.wiyn_like()
     assert free.az_wrap_deg is None
     assert free.slew_s(45.0, 350.0, 45.0, 10.0) == pytest.approx(20.0)  # short way, 1 deg/s
@@ -133,8 +134,9 @@ def test_slew_models_come_from_the_instrument_files():
     keck, wiyn = Overheads.keck_like(), Overheads.wiyn_like()
     assert (keck.slew_rate_az_deg_s, keck.settle_s, keck.az_wrap_deg) == (
         kpf.az_rate_deg_s, kpf.settle_s, kpf.az_wrap_deg)
+    assert keck.readout_s == load_instrument("kpf").readout_s > 0
     assert (wiyn.slew_rate_alt_deg_s, wiyn.settle_s) == (neid.alt_rate_deg_s, neid.settle_s)
-    assert "TTP" in kpf.source
+    assert "AstroQ" in kpf.source and "TTP" in kpf.source
     from skyaware_sched.errors import InputError
 
     with pytest.raises(InputError):

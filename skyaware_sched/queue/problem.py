@@ -111,10 +111,12 @@ class Overheads:
         return cls(acquisition_s=acquisition_s, readout_s=readout_s)
 
     @classmethod
-    def from_instrument(cls, instrument, readout_s: float = 0.0) -> "Overheads":
+    def from_instrument(cls, instrument, readout_s: float | None = None) -> "Overheads":
         """Sequence-dependent slews from an instrument's ``[slew]`` table (a packaged id such as
-        ``"neid-hr"``, a TOML path or an Instrument)."""
+        ``"neid-hr"``, a TOML path or an Instrument); ``readout_s`` defaults to the
+        instrument's."""
         inst = load_instrument(instrument)
+        readout_s = inst.readout_s if readout_s is None else readout_s
         if inst.slew is None:
             raise InputError(f"instrument {inst.id!r} has no [slew] table (telescope slew "
                              "rates); add one to its TOML file or use a fixed acquisition time",
@@ -124,14 +126,15 @@ class Overheads:
                    az_wrap_deg=inst.slew.az_wrap_deg)
 
     @classmethod
-    def wiyn_like(cls, readout_s: float = 0.0) -> "Overheads":
+    def wiyn_like(cls, readout_s: float | None = None) -> "Overheads":
         """WIYN-like slews (NEID's ``[slew]`` table: 1 deg/s per axis, 120 s settle, assumed)."""
         return cls.from_instrument("neid-hr", readout_s=readout_s)
 
     @classmethod
-    def keck_like(cls, readout_s: float = 0.0) -> "Overheads":
-        """Keck-like slews (KPF's ``[slew]`` table: 0.6 deg/s, cable wrap at 270 deg, after
-        TTP's Keck1; 120 s settle assumed)."""
+    def keck_like(cls, readout_s: float | None = None) -> "Overheads":
+        """Keck-like slews (KPF's ``[slew]`` table: 0.85 / 0.65 deg/s in az / alt and 15 s
+        settle after AstroQ's Keck-I model, cable wrap at 270 deg after TTP's Keck1) and
+        KPF's 47 s readout."""
         return cls.from_instrument("kpf", readout_s=readout_s)
 
     def slew_s(self, alt1_deg, az1_deg, alt2_deg, az2_deg):
