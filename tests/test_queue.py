@@ -362,3 +362,27 @@ def test_slews_deterministic_with_a_work_limit():
         {**k, "at_s": runs[0].solver.details["kernel_rounds"][i]["at_s"]}
         for i, k in enumerate(runs[1].solver.details["kernel_rounds"])]
     assert check_result(runs[0]) == []
+
+
+def test_rule_baseline_is_the_same_optimiser_blind_to_contamination():
+    from skyaware_sched.queue import rescored, rule_problem, wins
+
+    problem = random_night()
+    ours = solve_cpsat(problem, time_limit_s=10.0)
+    rule = solve_cpsat(rule_problem(problem, problem.observable), time_limit_s=10.0)
+    assert rule.problem.contamination_ms is None
+    assert np.shares_memory(rule.problem.airmass, problem.airmass)  # shared, not copied
+    scored = rescored(problem, rule)
+    assert scored.visits == rule.visits and scored.problem is problem
+    # over budget by the forecast, counted from the arrays directly
+    limit = problem.budget.per_exposure_ms
+    over = sum(int(problem.contamination_ms[t, s + off] > limit)
+               for t, s in rule.visits for off in problem.exposure_offsets(t))
+    gained = wins(ours, scored)
+    assert gained["rule_over_budget_exposures"] == over > 0  # the rule lets some through
+    assert gained["over_budget_exposures"] == 0
+    n_ours = sum(int(problem.exposures_per_visit[t]) for t, _ in ours.visits)
+    n_rule = sum(int(problem.exposures_per_visit[t]) for t, _ in rule.visits)
+    assert gained["exposures_gained"] == n_ours - n_rule
+    # blind to the budget, the rule's science can only be as large or larger
+    assert rule.solver.science >= ours.solver.science - 1e-9 or rule.solver.status != "OPTIMAL"

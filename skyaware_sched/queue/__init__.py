@@ -7,6 +7,7 @@ from .astroplan_baseline import solve_astroplan, standard_constraints
 from .bound import lp_bound
 from .check import check_result, check_schedule
 from .compact import CompactModel
+from .compare import rescored, rule_problem, wins
 from .cpsat import solve_cpsat
 from .greedy import greedy_visits, solve_greedy
 from .model import Prepared, prepare
@@ -21,4 +22,5 @@ __all__ = ["Budget", "CompactModel", "Overheads", "Prepared", "QueueProblem", "Q
            "REASON_OVER_BUDGET", "REASON_NIGHT_FULL", "REASON_CROWDED", "REASON_FREE_UNUSED",
            "occupancy", "unscheduled_reasons", "build_result", "check_result",
            "check_schedule", "greedy_visits", "lp_bound", "metrics", "prepare",
-           "solve_astroplan", "solve_cpsat", "solve_greedy", "standard_constraints"]
+           "rescored", "rule_problem", "solve_astroplan", "solve_cpsat", "solve_greedy",
+           "standard_constraints", "wins"]
