@@ -3,9 +3,13 @@
 :func:`plan_night` chains the pieces of the map (DESIGN.md): the night's slot grid at the
 site, the contamination forecast for every (target, exposure start)
 (:mod:`skyaware_sched.forecast`), the physics-free queue problem, the CP-SAT optimiser and,
-in the same run, the baselines (greedy on the same forecast; astroplan's PriorityScheduler
-with the usual Moon-distance rule, which does not see the contamination, on request: it is
-slow, and skipped above :data:`ASTROPLAN_MAX_TARGETS` targets with a note).
+in the same run, the baselines: the **Moon rule** (the same CP-SAT on the same problem, its
+visits allowed wherever the usual 30 deg from the Moon holds instead of where the forecast
+keeps every exposure under the budget, blind to the contamination; its schedule is then
+scored with the forecast: :func:`skyaware_sched.queue.wins` says what the forecast gains over
+it, exposures and science hours, and how many of its exposures are over the budget), greedy
+on the same forecast, and astroplan's PriorityScheduler with the same Moon rule on request
+(it is slow, and skipped above :data:`ASTROPLAN_MAX_TARGETS` targets with a note).
 :func:`write_outputs` writes ``queue.csv``, ``queue.json`` and the night plot atomically;
 :func:`summary_text` is the table the CLI prints. The CLI, ``make demo`` and the Streamlit
 planner all call these.
@@ -31,23 +35,27 @@ import pandas as pd
 from .errors import InputError
 from .forecast import (Conditions, Forecast, ObservingLimits, default_method, forecast_exposures,
                        night_slots)
+from .forecast.observability import MOON_UP_ALT_DEG
 from .instruments import load_instrument
 from .limits import NIGHT_GRID_CELLS, QUEUE_STEP_MIN, WORKERS, check, check_count
 from .magnitudes import NO_MAGNITUDE_REASON
 from .nightplot import plot_night
 from .notes import notes_from_warnings
 from .outputs import atomic_output_dir, dumps, write_csv
-from .queue import Budget, Overheads, QueueProblem, solve_astroplan, solve_cpsat, solve_greedy
+from .queue import (Budget, Overheads, QueueProblem, rescored, rule_problem, solve_astroplan,
+                    solve_cpsat, solve_greedy, wins)
 from .queue.astroplan_baseline import standard_constraints
 from .sites import load_site
 from .sptypes import DEFAULT_SPTYPE
 from .times import parse_time
 
 __all__ = ["NightPlan", "plan_night", "write_outputs", "summary_text", "exposure_table",
-           "target_reasons", "ASTROPLAN_MOON_SEPARATION_DEG", "ASTROPLAN_MAX_TARGETS"]
+           "target_reasons", "moon_rule_observable", "wins_text", "ASTROPLAN_MOON_SEPARATION_DEG",
+           "MOON_RULE_SEPARATION_DEG", "ASTROPLAN_MAX_TARGETS"]
 
-#: the Moon-distance rule of the conventional (astroplan) baseline, deg
-ASTROPLAN_MOON_SEPARATION_DEG = 30.0
+#: the usual Moon-distance rule of the conventional baselines (Moon rule, astroplan), deg
+MOON_RULE_SEPARATION_DEG = 30.0
+ASTROPLAN_MOON_SEPARATION_DEG = MOON_RULE_SEPARATION_DEG
 #: above this many targets the astroplan baseline is skipped (its PriorityScheduler took
 #: 279 s of a 300 s run for 235 targets)
 ASTROPLAN_MAX_TARGETS = 100
@@ -72,6 +80,8 @@ class NightPlan:
     baselines: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     forecast_s: float = 0.0
+    moon_rule: object = None  # the Moon-rule schedule scored with the forecast (QueueResult)
+    wins: dict = field(default_factory=dict)  # queue.wins(result, moon_rule)
 
     @property
     def exposures(self) -> pd.DataFrame:
@@ -93,8 +103,16 @@ class NightPlan:
             "forecast_s": self.forecast_s,
             "notes": list(self.notes),
         }
+        out["solver"].update({k: solver.details[k] for k in PHASE_KEYS if k in solver.details})
         out["baselines"]["cpsat"] = _baseline_summary(self.result)
+        if self.moon_rule is not None:
+            out["baselines"]["moon_rule"] = _baseline_summary(self.moon_rule)
+            out["moon_rule"] = {"separation_deg": MOON_RULE_SEPARATION_DEG, **self.wins}
         return out
+
+
+#: the solver's phase timings copied into queue.json (docs/queue.md, "Phases")
+PHASE_KEYS = ("phase1_s", "phase2_s", "bound_s", "bound_status", "tie_break_status")
 
 
 def _baseline_summary(res) -> dict:
@@ -160,7 +178,7 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                step=1 * u.min, slews: bool = False, acquisition_s: float | None = None,
                baselines=("greedy",), conditions: Conditions | None = None,
                limits: ObservingLimits | None = None, now=None, observed=None,
-               exposures_per_visit=None, table=None) -> NightPlan:
+               exposures_per_visit=None, table=None, moon_rule: bool = True) -> NightPlan:
     """Plan the night that begins on local date ``night``.
 
     Parameters
@@ -176,15 +194,17 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
     time_limit_s, seed, num_workers, deterministic_time : CP-SAT controls (a deterministic
         time limit makes the result reproducible for a fixed seed and worker count)
     step : slot resolution (1 minute by default)
-    slews : sequence-dependent slews (``Overheads.wiyn_like``) instead of a fixed
-        ``acquisition_s`` per visit (default: the instrument's; readouts are the
-        instrument's ``readout_s``)
+    slews : sequence-dependent slews (the instrument's ``[slew]`` table,
+        ``Overheads.from_instrument``) instead of a fixed ``acquisition_s`` per visit
+        (default: the instrument's; readouts are the instrument's ``readout_s``)
     baselines : any of ``"greedy"``, ``"astroplan"`` (astroplan skipped, with a note,
         above :data:`ASTROPLAN_MAX_TARGETS` targets)
     exposures_per_visit : int or (n_targets,); default the targets' own (``n_exp``)
     conditions, limits : measured conditions and observability limits (forecast)
     now : re-plan from this time on (slots before it are dropped)
     observed : {target name: visits already done tonight}; those visits are removed
+    moon_rule : also plan the night with the usual 30 deg Moon rule instead of the forecast
+        (same CP-SAT, same limits) and report what the forecast wins (``plan.wins``)
     """
     inst = load_instrument(instrument)
     site = load_site(site if site is not None else inst.site)
@@ -241,10 +261,12 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
     forecast_s = time.perf_counter() - t0
     notes += _sky_notes(fc)
     acquisition_s = inst.acquisition_s if acquisition_s is None else acquisition_s
-    overheads = Overheads.wiyn_like(readout_s=inst.readout_s) if slews else \
+    overheads = Overheads.from_instrument(inst) if slews else \
         Overheads.fixed(acquisition_s=acquisition_s, readout_s=inst.readout_s)
-    notes.append(f"overheads: {'slews + 120 s settle' if slews else f'{acquisition_s:g} s'}"
-                 f" before each visit, {inst.readout_s:g} s readout after each exposure")
+    before = (f"slews ({overheads.slew_rate_az_deg_s:g}/{overheads.slew_rate_alt_deg_s:g} "
+              f"deg/s) + {overheads.settle_s:g} s settle" if slews else f"{acquisition_s:g} s")
+    notes.append(f"overheads: {before} before each visit, {inst.readout_s:g} s readout after "
+                 "each exposure")
     problem = QueueProblem(
         start=slots[0], slot_s=float(u.Quantity(step, u.s).value), names=active.names,
         priority=active.priority, exptime_s=fc.exptime_s,
@@ -256,8 +278,15 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
         coords=active.coords, location=site.location,
         budget=Budget(per_exposure_ms=budget_ms), overheads=overheads)
 
-    result = solve_cpsat(problem, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
-                         deterministic_time=deterministic_time)
+    solve = dict(time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
+                 deterministic_time=deterministic_time)
+    result = solve_cpsat(problem, **solve)
+    rule, gained = None, {}
+    if moon_rule:
+        rule_obs = moon_rule_observable(fc, problem.exposure_slots, MOON_RULE_SEPARATION_DEG)
+        rule = rescored(problem, solve_cpsat(rule_problem(problem, rule_obs), **solve))
+        rule.solver.method = "moon-rule cp-sat"
+        gained = wins(result, rule)
     done = {}
     if "greedy" in baselines:
         done["greedy"] = solve_greedy(problem)
@@ -273,14 +302,34 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                 max_solar_altitude_deg=limits.sun_max_altitude_deg,
                 min_moon_separation_deg=ASTROPLAN_MOON_SEPARATION_DEG))
     precise = target_reasons(fc, limits, site)
-    for res in [result, *done.values()]:
+    for res in [result, *done.values()] + ([rule] if rule is not None else []):
         _refine_reasons(res, precise)
     if done_reason:
         extra = pd.DataFrame([{"target": k, "reason": v} for k, v in done_reason.items()])
         result.unscheduled = pd.concat([result.unscheduled, extra], ignore_index=True)
     return NightPlan(night=str(night), site_id=site.id, instrument=inst.id, method=method,
                      budget_ms=budget_ms, forecast=fc, problem=problem, result=result,
-                     baselines=done, notes=notes, forecast_s=forecast_s)
+                     baselines=done, notes=notes, forecast_s=forecast_s, moon_rule=rule,
+                     wins=gained)
+
+
+def moon_rule_observable(fc: Forecast, exposure_slots, separation_deg: float) -> np.ndarray:
+    """(n_targets, n_slots) bool: where the usual Moon rule lets an exposure start. The
+    forecast's altitude, airmass and twilight limits (``fc.up``) hold, and at every slot
+    boundary the exposure spans (its start through its end) the Moon is below the horizon
+    (``MOON_UP_ALT_DEG``) or at least ``separation_deg`` away: the forecast's own geometry,
+    without its contamination."""
+    up = np.asarray(fc.up, dtype=bool)
+    n, m = up.shape
+    clear = (np.asarray(fc.moon_sep_deg, dtype=float) >= separation_deg) | \
+        (np.asarray(fc.moon_alt_deg, dtype=float) <= MOON_UP_ALT_DEG)[None, :]
+    ok = up.copy()
+    for t, length in enumerate(np.broadcast_to(np.asarray(exposure_slots, dtype=int), (n,))):
+        for d in range(int(length) + 1):
+            ok[t, : m - d] &= clear[t, d:] if d else clear[t]
+            if d:
+                ok[t, m - d:] &= clear[t, -1]  # the last slot stands for the grid's end
+    return ok
 
 
 def _visits_tonight(targets) -> np.ndarray:
@@ -385,12 +434,17 @@ def summary_text(plan: NightPlan) -> str:
             lines.append(f"  {r['target']:<16} {r['reason']}")
     s = plan.result.solver
     lines.append("")
+    d = s.details
     lines.append(f"CP-SAT: {s.status}, objective {s.objective:.6g}, bound {s.bound:.6g}, "
-                 f"gap {100 * s.gap:.2f}%, {s.wall_s:.1f} s (forecast {plan.forecast_s:.1f} s)")
+                 f"gap {100 * s.gap:.2f}%, {s.wall_s:.1f} s: science {d.get('phase1_s', 0):.1f}"
+                 f" s, tie-break {d.get('phase2_s', 0):.1f} s (forecast "
+                 f"{plan.forecast_s:.1f} s)")
     lines.append("")
     lines.append(f"{'scheduler':<26} {'exposures':>9} {'priority':>9} {'over budget':>11} "
                  f"{'science h':>9} {'overhead h':>10} {'night used':>10} {'wall s':>7}")
-    rows = [("skyaware CP-SAT", plan.result)] + [
+    rule_label = f"Moon rule {MOON_RULE_SEPARATION_DEG:.0f} deg (CP-SAT)"
+    rows = [("skyaware CP-SAT", plan.result)] + (
+        [(rule_label, plan.moon_rule)] if plan.moon_rule is not None else []) + [
         ({"greedy": "greedy (same forecast)",
           "astroplan": f"astroplan (Moon > {ASTROPLAN_MOON_SEPARATION_DEG:.0f} deg)"}[k], v)
         for k, v in plan.baselines.items()]
@@ -400,7 +454,19 @@ def summary_text(plan: NightPlan) -> str:
                      f"{b['over_budget_exposures']:>11d} {b['science_h']:>9.2f} "
                      f"{b['overhead_h']:>10.2f} {100 * b['night_fraction_used']:>9.0f}% "
                      f"{b['wall_s']:>7.1f}")
+    if plan.wins:
+        lines.append("")
+        lines.append(wins_text(plan.wins))
     return "\n".join(lines)
+
+
+def wins_text(gained: dict) -> str:
+    """One sentence: what the forecast wins against the Moon rule on this night."""
+    return (f"Against the usual {MOON_RULE_SEPARATION_DEG:.0f} deg Moon rule (the same CP-SAT "
+            f"on the same night, blind to the contamination): {gained['exposures_gained']:+d} "
+            f"exposures, {gained['science_h_gained']:+.2f} h of science, and "
+            f"{gained['rule_over_budget_exposures']} of the rule's "
+            f"{gained['rule_exposures']} exposures over the budget by the forecast.")
 
 
 def _fmt(value, width, prec):

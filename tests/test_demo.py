@@ -12,6 +12,7 @@ def test_demo_runs_offline(no_network, tmp_path, capsys):
     assert main(["demo", "--out", str(out), "--time-limit", "3"]) == 0
     text = capsys.readouterr().out
     assert "CP-SAT" in text and "astroplan" in text and "greedy" in text
+    assert "Moon rule" in text and "over the budget by the forecast" in text
     assert str(out / "queue.json") in text
     for name in ("queue.csv", "queue.json", "night.png"):
         assert (out / name).stat().st_size > 0
@@ -20,3 +21,6 @@ def test_demo_runs_offline(no_network, tmp_path, capsys):
     assert all(e["total_ms"] <= DEMO_BUDGET_MS + 1e-9 for e in doc["exposures"])
     assert doc["baselines"]["cpsat"]["over_budget_exposures"] == 0
     assert doc["solver"]["status"] in ("OPTIMAL", "FEASIBLE")
+    assert {"exposures_gained", "science_h_gained", "rule_over_budget_exposures"} <= set(
+        doc["moon_rule"])
+    assert doc["solver"]["phase1_s"] <= doc["solver"]["wall_s"]

@@ -13,7 +13,7 @@ import pytest
 
 from skyaware_sched import InputError
 from skyaware_sched.cli import main
-from skyaware_sched.nightly import plan_night, summary_text, write_outputs
+from skyaware_sched.nightly import exposure_table, plan_night, summary_text, write_outputs
 from skyaware_sched.queue import check_result
 from skyaware_sched.targets import demo_targets
 from conftest import demo_targets_between
@@ -67,6 +67,30 @@ def test_objective_at_least_greedy_and_baselines_reported(plan):
     for key in ("exposures", "priority_sum", "over_budget_exposures", "science_h"):
         assert key in astro
     assert plan.result.metrics["over_budget_exposures"] == 0
+
+
+def test_moon_rule_baseline_reuses_the_forecast(plan):
+    """The Moon-rule baseline: the same problem and optimiser, visits allowed where the Moon is
+    30 deg away (or down) instead of where the forecast keeps them under budget; scored with the
+    forecast."""
+    fc, rule = plan.forecast, plan.moon_rule
+    assert rule is not None and rule.problem is plan.problem  # scored on the forecast's problem
+    assert check_result(rule) == [] or all("over the budget" in e for e in check_result(rule))
+    ex = exposure_table(plan, rule)
+    names = list(fc.targets.names)
+    rows = [names.index(t) for t in ex["target"]]
+    slots = rule.exposures["slot"].to_numpy()
+    sep = np.asarray(fc.moon_sep_deg)[rows, slots]
+    moon_up = np.asarray(fc.moon_alt_deg)[slots] > -0.5
+    assert ((sep >= 30.0) | ~moon_up).all()  # the rule holds at every exposure start
+    # its exposures over budget, counted from the forecast's own numbers
+    over = int((np.asarray(fc.total_ms)[rows, slots] > plan.budget_ms).sum())
+    assert plan.wins["rule_over_budget_exposures"] == over
+    assert plan.wins["exposures"] - plan.wins["rule_exposures"] == plan.wins["exposures_gained"]
+    doc = plan.to_json_dict()
+    assert doc["moon_rule"]["separation_deg"] == 30.0
+    assert doc["baselines"]["moon_rule"]["over_budget_exposures"] == over
+    assert "Moon rule" in summary_text(plan) and "exposures over the budget" in summary_text(plan)
 
 
 def test_unscheduled_have_reasons(plan, targets):

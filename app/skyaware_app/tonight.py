@@ -6,7 +6,7 @@ import pandas as pd
 import streamlit as st
 
 from skyaware_sched.errors import InputError
-from skyaware_sched.nightly import exposure_table
+from skyaware_sched.nightly import MOON_RULE_SEPARATION_DEG, exposure_table, wins_text
 from skyaware_sched.outputs import csv_text, dumps
 
 from . import charts
@@ -107,6 +107,8 @@ def _render_plan(inp: Inputs, plan):
                    "clear-sky model does not know, so they are not scheduled. Enter the "
                    "measured sky brightness (sidebar, Measured conditions).",
                    icon=":material/cloud:")
+    if plan.wins:
+        _render_wins(plan.wins)
 
     if len(ex):
         st.altair_chart(charts.timeline(ex, inp.budget_cm_s), width="stretch")
@@ -133,6 +135,8 @@ def _render_plan(inp: Inputs, plan):
     st.subheader("Compared with the baselines")
     rows = []
     labels = {"cpsat": "skyaware CP-SAT", "greedy": "greedy (same forecast)",
+              "moon_rule": f"Moon rule {MOON_RULE_SEPARATION_DEG:.0f} deg (same CP-SAT, blind "
+                           "to contamination)",
               "astroplan": "astroplan (Moon > 30 deg, blind to contamination)"}
     for name, b in info["baselines"].items():
         rows.append({"scheduler": labels.get(name, name), "exposures": b["exposures"],
@@ -162,6 +166,18 @@ def _render_plan(inp: Inputs, plan):
                           np.asarray(fc.moon_illumination)))
     for note in plan.notes:
         st.caption(note)
+
+
+def _render_wins(gained: dict):
+    """What the forecast wins tonight against the usual Moon rule (the same CP-SAT)."""
+    st.subheader(f"What the forecast wins against the {MOON_RULE_SEPARATION_DEG:.0f} deg Moon "
+                 "rule")
+    c = st.columns(3)
+    c[0].metric("Exposures gained", f"{gained['exposures_gained']:+d}")
+    c[1].metric("Science hours gained", f"{gained['science_h_gained']:+.2f}")
+    c[2].metric("Rule's exposures over budget",
+                f"{gained['rule_over_budget_exposures']} of {gained['rule_exposures']}")
+    st.caption(wins_text(gained))
 
 
 def _moon_text(times, moon_alt, illum) -> str:

@@ -91,7 +91,9 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     cliques : time-indexed only: add the redundant interval-clique cuts.
     tie_break_share : the most of the time limit phase 2 (the tie-break) may take.
     bound_share : slews: the most of the time limit the relaxation (the bound) may take.
-    kernel_rounds : slews: the kernel search's rounds (each a share of the search time).
+    kernel_rounds : slews: the kernel search's planned rounds (each an equal share of the
+        search time left; a round that ends early, proven on its kernel, leaves its time to
+        more rounds).
     subsolvers : CP-SAT full-problem subsolvers for phase 1 (:data:`.params.SUBSOLVERS`);
         ``None`` = CP-SAT's own default portfolio (always used for phase 2).
     """
@@ -184,15 +186,14 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
     order = _kernel_order(problem, prep, kernel)
     bucket = int(np.clip(len(order) // 8, 10, 25))  # a kernel grows by 10-25 targets a round
     hint_visits = relaxed  # round 0 repairs the relaxation's schedule; later rounds the best
-    for r in range(kernel_rounds):
-        if proven or not clock.left(science_end):
-            break
+    r = 0
+    while not proven and clock.left(science_end):
         covers_all = not order
         final = CompactModel(problem, prep, cands, targets=kernel)
         final.maximise_science(at_most=int(np.floor(bound + 1e-9)))
         final.hint(hint_visits)
         wall, det = clock.until(science_end)
-        share = 1.0 / (kernel_rounds - r)
+        share = 1.0 / max(kernel_rounds - r, 1)  # a round that ends early leaves its time
         wall = None if wall is None else wall * share
         det = None if det is None else det * share
         solver, code, found = final.solve(time_limit_s=wall, deterministic_time=det,
@@ -207,9 +208,12 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
                        "status": solver.status_name(code), "priority_sum": value / PRIORITY_SCALE,
                        "at_s": round(clock.elapsed(), 3)})
         proven = value >= np.floor(bound + 1e-9)
+        if covers_all:
+            break
         hint_visits = best
         kernel |= set(order[:bucket])
         order = order[bucket:]
+        r += 1
     if final is None:  # no search round ran: the last model is the relaxation's
         final = CompactModel(problem, prep, cands, targets={t for t, _ in best})
     objective = float(_science(problem, prep, best))

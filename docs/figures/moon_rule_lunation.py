@@ -1,0 +1,89 @@
+"""What the forecast wins against the usual 30 deg Moon rule, over a lunation (docs/nightly.md).
+
+For the bundled demo list (43 bright RV stars), NEID HR at Kitt Peak, no correction, the
+default fixed overhead, one night in four from the new Moon of 2027-04-06 to 2027-05-04, at
+10 cm/s and at 3 cm/s per exposure: ``plan_night`` plans each night with the forecast and, on
+the same problem with the same CP-SAT, with the 30 deg Moon rule instead (its schedule scored
+with the forecast). Every CP-SAT call stops on a deterministic work limit, so the table is
+reproducible. Writes ``moon_rule_lunation.png`` beside this script and prints the table.
+
+    python docs/figures/moon_rule_lunation.py
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import astropy.units as u
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after the backend choice)
+import numpy as np  # noqa: E402
+
+import skyaware_sched  # noqa: E402,F401  (offline astropy)
+from skyaware_sched.nightly import plan_night  # noqa: E402
+from skyaware_sched.targets import demo_targets  # noqa: E402
+
+NIGHTS = ["2027-04-06", "2027-04-10", "2027-04-14", "2027-04-18", "2027-04-22",
+          "2027-04-26", "2027-04-30", "2027-05-04"]
+BUDGETS_CM_S = (10.0, 3.0)
+WORK = 5.0  # CP-SAT deterministic work units per solve (reproducible)
+
+
+def main():
+    targets = demo_targets()
+    rows = []
+    t0 = time.perf_counter()
+    for night in NIGHTS:
+        for budget in BUDGETS_CM_S:
+            plan = plan_night(targets, night, instrument="neid-hr", budget=budget * u.cm / u.s,
+                              time_limit_s=None, deterministic_time=WORK, seed=0,
+                              baselines=())
+            w = plan.wins
+            rows.append({"night": night, "budget": budget,
+                         "moon": float(np.nanmean(plan.forecast.moon_illumination)),
+                         **w})
+    print(f"({time.perf_counter() - t0:.0f} s)\n")
+    print("| night | Moon lit | budget cm/s | exposures (forecast / Moon rule) | gained | "
+          "science h gained | Moon rule over budget |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['night']} | {100 * r['moon']:.0f}% | {r['budget']:g} | {r['exposures']} / "
+              f"{r['rule_exposures']} | {r['exposures_gained']:+d} | "
+              f"{r['science_h_gained']:+.2f} | {r['rule_over_budget_exposures']} |")
+    for budget in BUDGETS_CM_S:
+        sel = [r for r in rows if r["budget"] == budget]
+        print(f"\n{budget:g} cm/s over the {len(sel)} nights: "
+              f"{sum(r['exposures_gained'] for r in sel):+d} exposures, "
+              f"{sum(r['science_h_gained'] for r in sel):+.2f} h of science, "
+              f"{sum(r['rule_over_budget_exposures'] for r in sel)} of the rule's "
+              f"{sum(r['rule_exposures'] for r in sel)} exposures over the budget")
+    plot(rows, Path(__file__).with_name("moon_rule_lunation.png"))
+
+
+def plot(rows, path):
+    fig, axes = plt.subplots(1, len(BUDGETS_CM_S), figsize=(11, 3.8), sharey=True)
+    for ax, budget in zip(axes, BUDGETS_CM_S):
+        sel = [r for r in rows if r["budget"] == budget]
+        x = np.arange(len(sel))
+        ax.bar(x - 0.2, [r["exposures_gained"] for r in sel], 0.4, color="tab:blue",
+               label="exposures gained by the forecast")
+        ax.bar(x + 0.2, [r["rule_over_budget_exposures"] for r in sel], 0.4,
+               color="tab:red", label="Moon-rule exposures over budget")
+        ax.set_xticks(x, [f"{r['night'][5:]}\n{100 * r['moon']:.0f}%" for r in sel],
+                      fontsize=8)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_title(f"{budget:g} cm/s per exposure")
+        ax.set_xlabel("night (2027) and Moon illumination")
+    axes[0].set_ylabel("exposures")
+    axes[0].legend(fontsize=8, loc="upper left")
+    fig.suptitle("Demo list (43 bright RV stars), NEID HR at Kitt Peak: the forecast against "
+                 "the 30 deg Moon rule, same CP-SAT", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"\nwrote {path}")
+
+
+if __name__ == "__main__":
+    main()
