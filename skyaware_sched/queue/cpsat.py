@@ -75,7 +75,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                 deterministic_time: float | None = None, stride: int = 1,
                 cliques: bool = True, hint: bool = True, log: bool = False,
                 formulation: str = "compact", tie_break_share: float = 0.2,
-                bound_share: float = 0.3, kernel_rounds: int = 2,
+                bound_share: float = 0.3, kernel_rounds: int = 1,
                 subsolvers: tuple | None = SUBSOLVERS) -> QueueResult:
     """Optimise the night with CP-SAT (see the module docstring).
 
