@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 from ortools.sat.python import cp_model
 
+from ..interrupts import stop_on_signal
 from .model import Prepared
 from .params import CONTAMINATION_SCALE, PRIORITY_SCALE, TIE_SCALE, set_params
 from .problem import QueueProblem
@@ -206,7 +207,8 @@ class CompactModel:
         set_params(solver, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
                    deterministic_time=deterministic_time, log=log,
                    light_presolve=light_presolve, subsolvers=subsolvers, gap_limit=gap_limit)
-        status = solver.solve(self.model)
+        with stop_on_signal(solver.stop_search):  # Ctrl-C: stop now, then raise Interrupted
+            status = solver.solve(self.model)
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             return solver, status, None
         visits = [(k[0], int(solver.value(self.start[k]))) for k in self.keys

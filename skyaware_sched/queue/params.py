@@ -28,6 +28,7 @@ def set_params(solver, *, time_limit_s, num_workers, seed, deterministic_time, l
     params.num_workers = int(num_workers)
     params.random_seed = int(seed)
     params.log_search_progress = bool(log)
+    params.catch_sigint_signal = False  # signals are ours (interrupts.stop_on_signal)
     if time_limit_s is not None:
         params.max_time_in_seconds = max(float(time_limit_s), 0.01)
     if deterministic_time is not None:

@@ -11,6 +11,7 @@ import time
 import numpy as np
 from ortools.sat.python import cp_model
 
+from ..interrupts import stop_on_signal
 from .greedy import greedy_visits
 from .model import Prepared, candidate_starts
 from .params import PRIORITY_SCALE, TIE_SCALE, CONTAMINATION_SCALE, set_params
@@ -80,7 +81,8 @@ def solve_time_indexed(problem: QueueProblem, prep: Prepared, *, time_limit_s, n
     set_params(solver, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
                deterministic_time=deterministic_time, log=log, subsolvers=())
     build_s = time.perf_counter() - t_wall
-    status = solver.solve(model)
+    with stop_on_signal(solver.stop_search):  # Ctrl-C: stop now, then raise Interrupted
+        status = solver.solve(model)
     status_name = solver.status_name(status)
     visits = []
     if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
