@@ -34,7 +34,6 @@ import time
 
 import astropy.units as u
 import numpy as np
-import pandas as pd
 
 import skyaware_sched  # noqa: F401  (offline astropy)
 from skyaware_sched.nightly import plan_night
@@ -42,7 +41,6 @@ from skyaware_sched.queue import (Overheads, check_result, lp_bound, solve_astro
                                   solve_cpsat, solve_greedy)
 from skyaware_sched.queue import testing
 from skyaware_sched.sites import load_site
-from skyaware_sched.targets import build_targets, demo_targets
 
 MODELS = {"fixed": ("fixed overhead (180 s acquisition per visit)", Overheads.fixed(180.0)),
           "wiyn": ("WIYN-like slews (1 deg/s per axis, 120 s settle)", Overheads.wiyn_like()),
@@ -67,32 +65,6 @@ def synthetic_night(n, seed, night, overheads, contamination_scale_ms):
         overheads=overheads, contamination_seed=seed,
         contamination_scale_ms=contamination_scale_ms)
     return problem
-
-
-def program_targets(seed: int, night: str, n_faint: int = 57):
-    """A program list drawn like a real one (module docstring), reproducible with ``seed``."""
-    rng = np.random.default_rng(seed)
-    bright = demo_targets().table
-    n_bright = len(bright)
-    rows = pd.DataFrame({
-        "name": bright["name"], "ra": bright["ra"], "dec": bright["dec"],
-        "vmag": bright["vmag"], "pmra": bright["pmra"], "pmdec": bright["pmdec"],
-        "parallax": bright["parallax"], "rv_kms": bright["rv_kms"], "epoch": bright["epoch"],
-        "exptime_s": 1200.0, "priority": rng.integers(6, 11, n_bright).astype(float),
-        "visits": rng.choice([1, 1, 2], n_bright), "min_separation_h": 2.0,
-        "sptype": bright["sptype"]})
-    coords = testing.visible_random_sky(n_faint, seed, local_date=night)
-    faint = pd.DataFrame({
-        "name": [f"F{i:02d}" for i in range(n_faint)], "ra": coords.ra.deg,
-        "dec": coords.dec.deg, "vmag": rng.uniform(8.0, 12.0, n_faint),
-        "pmra": 0.0, "pmdec": 0.0, "parallax": np.nan,
-        "rv_kms": rng.uniform(-50.0, 50.0, n_faint), "epoch": 2016.0, "exptime_s": 1200.0,
-        "priority": rng.integers(1, 6, n_faint).astype(float), "visits": 1,
-        "min_separation_h": 0.0,
-        "sptype": rng.choice(["G2V", "K2V", "K6V", "M2V"], n_faint)})
-    table = pd.concat([rows, faint], ignore_index=True)
-    text = table.astype(str).replace({"nan": ""})
-    return build_targets(text, {}, f"program drawn with seed {seed}")
 
 
 def row(name, result, lp=float("nan")):
@@ -159,7 +131,7 @@ def bench_night(n, model, args, observer, limit, with_lp):
 
 
 def bench_real(args, limit):
-    targets = program_targets(args.seed, "2027-04-18")
+    targets = testing.program_targets(args.seed, "2027-04-18")
     print(f"\nReal forecast: {len(targets)} targets, V {np.nanmin(targets.vmag):.1f}-"
           f"{np.nanmax(targets.vmag):.1f} (NEID HR, method none, 10 cm/s, WIYN-like slews)")
     for night, label in (("2027-04-18", "bright Moon"), ("2027-04-06", "dark")):

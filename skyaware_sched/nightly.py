@@ -286,7 +286,7 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
         rule_obs = moon_rule_observable(fc, problem.exposure_slots, MOON_RULE_SEPARATION_DEG)
         rule = rescored(problem, solve_cpsat(rule_problem(problem, rule_obs), **solve))
         rule.solver.method = "moon-rule cp-sat"
-        gained = wins(result, rule)
+        gained = wins(result, rule, rule_obs)
     done = {}
     if "greedy" in baselines:
         done["greedy"] = solve_greedy(problem)
@@ -464,8 +464,9 @@ def wins_text(gained: dict) -> str:
     """One sentence: what the forecast wins against the Moon rule on this night."""
     return (f"Against the usual {MOON_RULE_SEPARATION_DEG:.0f} deg Moon rule (the same CP-SAT "
             f"on the same night, blind to the contamination): {gained['exposures_gained']:+d} "
-            f"exposures, {gained['science_h_gained']:+.2f} h of science, and "
-            f"{gained['rule_over_budget_exposures']} of the rule's "
+            f"exposures, {gained['science_h_gained']:+.2f} h of science "
+            f"({gained['exposures_the_rule_forbids']} of ours where the rule forbids them), "
+            f"and {gained['rule_over_budget_exposures']} of the rule's "
             f"{gained['rule_exposures']} exposures over the budget by the forecast.")
 
 

@@ -1,16 +1,19 @@
 """What the forecast wins against the usual 30 deg Moon rule, over a lunation (docs/nightly.md).
 
-For the bundled demo list (43 bright RV stars), NEID HR at Kitt Peak, no correction, the
-default fixed overhead, one night in four from the new Moon of 2027-04-06 to 2027-05-04, at
-10 cm/s and at 3 cm/s per exposure: ``plan_night`` plans each night with the forecast and, on
-the same problem with the same CP-SAT, with the 30 deg Moon rule instead (its schedule scored
-with the forecast). Every CP-SAT call stops on a deterministic work limit, so the table is
-reproducible. Writes ``moon_rule_lunation.png`` beside this script and prints the table.
+For the bundled demo list (43 bright RV stars; ``--list program``: the V 4-12 program list of
+``skyaware_sched.queue.testing.program_targets``, seed 2027), NEID HR at Kitt Peak, no
+correction, the default fixed overhead, one night in four from the new Moon of 2027-04-06 to
+2027-05-04, at 10 cm/s and at 3 cm/s per exposure: ``plan_night`` plans each night with the
+forecast and, on the same problem with the same CP-SAT, with the 30 deg Moon rule instead
+(its schedule scored with the forecast). Every CP-SAT call stops on a deterministic work
+limit, so the table is reproducible. Writes ``moon_rule_lunation[_program].png`` beside this
+script and prints the table.
 
-    python docs/figures/moon_rule_lunation.py
+    python docs/figures/moon_rule_lunation.py [--list program]
 """
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
 
@@ -23,6 +26,7 @@ import numpy as np  # noqa: E402
 
 import skyaware_sched  # noqa: E402,F401  (offline astropy)
 from skyaware_sched.nightly import plan_night  # noqa: E402
+from skyaware_sched.queue.testing import program_targets  # noqa: E402
 from skyaware_sched.targets import demo_targets  # noqa: E402
 
 NIGHTS = ["2027-04-06", "2027-04-10", "2027-04-14", "2027-04-18", "2027-04-22",
@@ -32,7 +36,10 @@ WORK = 5.0  # CP-SAT deterministic work units per solve (reproducible)
 
 
 def main():
-    targets = demo_targets()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--list", choices=("demo", "program"), default="demo")
+    args = ap.parse_args()
+    targets = demo_targets() if args.list == "demo" else program_targets(2027, "2027-04-18")
     rows = []
     t0 = time.perf_counter()
     for night in NIGHTS:
@@ -46,12 +53,14 @@ def main():
                          **w})
     print(f"({time.perf_counter() - t0:.0f} s)\n")
     print("| night | Moon lit | budget cm/s | exposures (forecast / Moon rule) | gained | "
-          "science h gained | Moon rule over budget |")
-    print("|---|---|---|---|---|---|---|")
+          "science h gained | priority gained | ours where the rule forbids | Moon rule over "
+          "budget |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['night']} | {100 * r['moon']:.0f}% | {r['budget']:g} | {r['exposures']} / "
               f"{r['rule_exposures']} | {r['exposures_gained']:+d} | "
-              f"{r['science_h_gained']:+.2f} | {r['rule_over_budget_exposures']} |")
+              f"{r['science_h_gained']:+.2f} | {r['priority_gained']:+g} | "
+              f"{r['exposures_the_rule_forbids']} | {r['rule_over_budget_exposures']} |")
     for budget in BUDGETS_CM_S:
         sel = [r for r in rows if r["budget"] == budget]
         print(f"\n{budget:g} cm/s over the {len(sel)} nights: "
@@ -59,10 +68,13 @@ def main():
               f"{sum(r['science_h_gained'] for r in sel):+.2f} h of science, "
               f"{sum(r['rule_over_budget_exposures'] for r in sel)} of the rule's "
               f"{sum(r['rule_exposures'] for r in sel)} exposures over the budget")
-    plot(rows, Path(__file__).with_name("moon_rule_lunation.png"))
+    suffix = "" if args.list == "demo" else "_program"
+    plot(rows, Path(__file__).with_name(f"moon_rule_lunation{suffix}.png"),
+         "Demo list (43 bright RV stars)" if args.list == "demo" else
+         "Program list (43 bright + 57 fainter, V 4-12)")
 
 
-def plot(rows, path):
+def plot(rows, path, what):
     fig, axes = plt.subplots(1, len(BUDGETS_CM_S), figsize=(11, 3.8), sharey=True)
     for ax, budget in zip(axes, BUDGETS_CM_S):
         sel = [r for r in rows if r["budget"] == budget]
@@ -78,8 +90,8 @@ def plot(rows, path):
         ax.set_xlabel("night (2027) and Moon illumination")
     axes[0].set_ylabel("exposures")
     axes[0].legend(fontsize=8, loc="upper left")
-    fig.suptitle("Demo list (43 bright RV stars), NEID HR at Kitt Peak: the forecast against "
-                 "the 30 deg Moon rule, same CP-SAT", fontsize=10)
+    fig.suptitle(f"{what}, NEID HR at Kitt Peak: the forecast against the 30 deg Moon rule, "
+                 "same CP-SAT", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     print(f"\nwrote {path}")

@@ -33,15 +33,24 @@ def rescored(problem: QueueProblem, rule_result: QueueResult) -> QueueResult:
     return build_result(problem, rule_result.visits, report)
 
 
-def wins(ours: QueueResult, rule: QueueResult) -> dict:
+def wins(ours: QueueResult, rule: QueueResult, rule_observable: np.ndarray | None = None) -> dict:
     """What ours gains over the rule's schedule (scored on the same forecast, see
     :func:`rescored`): exposures and science hours gained, priority gained, and the rule's
-    exposures over the budget (which ours never has with a hard budget)."""
+    exposures over the budget (which ours never has with a hard budget); with the rule's
+    ``rule_observable``, also how many of ours start where the rule forbids (the time it
+    throws away that the forecast uses)."""
     a, b = ours.metrics, rule.metrics
+    forbidden = 0
+    if rule_observable is not None and len(ours.exposures):
+        rows = {name: i for i, name in enumerate(ours.problem.names)}
+        t = ours.exposures["target"].map(rows).to_numpy(dtype=int)
+        s = ours.exposures["slot"].to_numpy(dtype=int)
+        forbidden = int((~np.asarray(rule_observable, dtype=bool)[t, s]).sum())
     return {"exposures_gained": int(a["exposures"] - b["exposures"]),
             "science_h_gained": float(a["science_h"] - b["science_h"]),
             "priority_gained": float(a["priority_sum"] - b["priority_sum"]),
             "rule_over_budget_exposures": int(b["over_budget_exposures"]),
             "rule_exposures": int(b["exposures"]), "rule_science_h": float(b["science_h"]),
             "exposures": int(a["exposures"]), "science_h": float(a["science_h"]),
-            "over_budget_exposures": int(a["over_budget_exposures"])}
+            "over_budget_exposures": int(a["over_budget_exposures"]),
+            "exposures_the_rule_forbids": forbidden}

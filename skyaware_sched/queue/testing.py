@@ -1,4 +1,5 @@
-"""Test and benchmark inputs built from real geometry, with a SYNTHETIC contamination field.
+"""Test and benchmark inputs built from real geometry, with a SYNTHETIC contamination field;
+and :func:`program_targets`, a target list drawn like a real program (for the real forecast).
 
 The geometry is real (astropy: target altitudes at the site, the Sun's altitude, the Moon's
 separation, on a real night). The contamination array is NOT physics: it is a smooth made-up
@@ -15,10 +16,12 @@ from datetime import datetime, time as dtime
 
 import astropy.units as u
 import numpy as np
+import pandas as pd
 from astropy.coordinates import AltAz, SkyCoord, get_body, get_sun
 from astropy.time import Time
 
 from ..sites import load_site
+from ..targets import build_targets, demo_targets
 from .problem import Budget, Overheads, QueueProblem
 
 
@@ -161,3 +164,34 @@ def visible_random_sky(n: int, seed: int, *, site="kpno", local_date="2027-03-20
     if keep.size < n:
         raise ValueError("not enough visible positions drawn; lower min_hours")
     return pool[keep]
+
+
+def program_targets(seed: int = 2027, night: str = "2027-04-18", n_faint: int = 57):
+    """A target list drawn like a real EPRV program, reproducible with ``seed``: the 43 bright
+    RV stars of the demo list (V 3.6-6.6, real positions, RVs and spectral types) as Earth-twin
+    candidates, priority 6-10, a third of them twice 2 h apart; plus ``n_faint`` fainter
+    follow-up targets at random positions visible on ``night`` from Kitt Peak
+    (:func:`visible_random_sky`), V uniform in 8-12, RV uniform in +/-50 km/s, priority 1-5,
+    spectral types G2V/K2V/K6V/M2V at random, no parallax. 20-min exposures throughout."""
+    rng = np.random.default_rng(seed)
+    bright = demo_targets().table
+    n_bright = len(bright)
+    rows = pd.DataFrame({
+        "name": bright["name"], "ra": bright["ra"], "dec": bright["dec"],
+        "vmag": bright["vmag"], "pmra": bright["pmra"], "pmdec": bright["pmdec"],
+        "parallax": bright["parallax"], "rv_kms": bright["rv_kms"], "epoch": bright["epoch"],
+        "exptime_s": 1200.0, "priority": rng.integers(6, 11, n_bright).astype(float),
+        "visits": rng.choice([1, 1, 2], n_bright), "min_separation_h": 2.0,
+        "sptype": bright["sptype"]})
+    coords = visible_random_sky(n_faint, seed, local_date=night)
+    faint = pd.DataFrame({
+        "name": [f"F{i:02d}" for i in range(n_faint)], "ra": coords.ra.deg,
+        "dec": coords.dec.deg, "vmag": rng.uniform(8.0, 12.0, n_faint),
+        "pmra": 0.0, "pmdec": 0.0, "parallax": np.nan,
+        "rv_kms": rng.uniform(-50.0, 50.0, n_faint), "epoch": 2016.0, "exptime_s": 1200.0,
+        "priority": rng.integers(1, 6, n_faint).astype(float), "visits": 1,
+        "min_separation_h": 0.0,
+        "sptype": rng.choice(["G2V", "K2V", "K6V", "M2V"], n_faint)})
+    table = pd.concat([rows, faint], ignore_index=True)
+    text = table.astype(str).replace({"nan": ""})
+    return build_targets(text, {}, f"program drawn with seed {seed}")
