@@ -6,10 +6,10 @@ correction, the default fixed overhead, one night in four from the new Moon of 2
 2027-05-04, at 10 cm/s and at 3 cm/s per exposure: ``plan_night`` plans each night with the
 forecast and, on the same problem with the same CP-SAT, with the 30 deg Moon rule instead
 (its schedule scored with the forecast). Every CP-SAT call stops on a deterministic work
-limit, so the table is reproducible. Writes ``moon_rule_lunation[_program].png`` beside this
-script and prints the table.
+limit, so the table is reproducible. Writes ``moon_rule_lunation[_program].csv`` and
+``.png`` beside this script and prints the table (``--replot``: redraw from the CSV).
 
-    python docs/figures/moon_rule_lunation.py [--list program]
+    python docs/figures/moon_rule_lunation.py [--list program] [--replot]
 """
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend choice)
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 import skyaware_sched  # noqa: E402,F401  (offline astropy)
 from skyaware_sched.nightly import plan_night  # noqa: E402
@@ -38,7 +39,15 @@ WORK = 5.0  # CP-SAT deterministic work units per solve (reproducible)
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--list", choices=("demo", "program"), default="demo")
+    ap.add_argument("--replot", action="store_true", help="redraw the figure from the CSV")
     args = ap.parse_args()
+    suffix = "" if args.list == "demo" else "_program"
+    csv = Path(__file__).with_name(f"moon_rule_lunation{suffix}.csv")
+    title = ("Demo list (43 bright RV stars)" if args.list == "demo" else
+             "Program list (43 bright + 57 fainter, V 4-12)")
+    if args.replot:
+        plot(pd.read_csv(csv).to_dict(orient="records"), csv.with_suffix(".png"), title)
+        return
     targets = demo_targets() if args.list == "demo" else program_targets(2027, "2027-04-18")
     rows = []
     t0 = time.perf_counter()
@@ -68,28 +77,27 @@ def main():
               f"{sum(r['science_h_gained'] for r in sel):+.2f} h of science, "
               f"{sum(r['rule_over_budget_exposures'] for r in sel)} of the rule's "
               f"{sum(r['rule_exposures'] for r in sel)} exposures over the budget")
-    suffix = "" if args.list == "demo" else "_program"
-    plot(rows, Path(__file__).with_name(f"moon_rule_lunation{suffix}.png"),
-         "Demo list (43 bright RV stars)" if args.list == "demo" else
-         "Program list (43 bright + 57 fainter, V 4-12)")
+    pd.DataFrame(rows).to_csv(csv, index=False)
+    plot(rows, csv.with_suffix(".png"), title)
 
 
 def plot(rows, path, what):
     fig, axes = plt.subplots(1, len(BUDGETS_CM_S), figsize=(11, 3.8), sharey=True)
+    bars = (("priority_gained", "priority gained by the forecast", "tab:green"),
+            ("exposures_the_rule_forbids", "forecast's exposures the rule forbids", "tab:blue"),
+            ("rule_over_budget_exposures", "Moon-rule exposures over budget", "tab:red"))
     for ax, budget in zip(axes, BUDGETS_CM_S):
         sel = [r for r in rows if r["budget"] == budget]
         x = np.arange(len(sel))
-        ax.bar(x - 0.2, [r["exposures_gained"] for r in sel], 0.4, color="tab:blue",
-               label="exposures gained by the forecast")
-        ax.bar(x + 0.2, [r["rule_over_budget_exposures"] for r in sel], 0.4,
-               color="tab:red", label="Moon-rule exposures over budget")
+        for k, (key, label, colour) in enumerate(bars):
+            ax.bar(x + 0.27 * (k - 1), [r[key] for r in sel], 0.27, color=colour, label=label)
         ax.set_xticks(x, [f"{r['night'][5:]}\n{100 * r['moon']:.0f}%" for r in sel],
                       fontsize=8)
         ax.axhline(0, color="k", lw=0.6)
         ax.set_title(f"{budget:g} cm/s per exposure")
         ax.set_xlabel("night (2027) and Moon illumination")
-    axes[0].set_ylabel("exposures")
-    axes[0].legend(fontsize=8, loc="upper left")
+    axes[0].set_ylabel("priority units / exposures")
+    axes[-1].legend(fontsize=8, loc="upper right")
     fig.suptitle(f"{what}, NEID HR at Kitt Peak: the forecast against the 30 deg Moon rule, "
                  "same CP-SAT", fontsize=10)
     fig.tight_layout()

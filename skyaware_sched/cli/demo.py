@@ -5,8 +5,10 @@ of 43 bright RV stars (``skyaware_sched/data/demo_targets.csv``). The Moon is 97
 most of the night, so scattered moonlight matters. The budget is 3 cm/s per exposure,
 uncorrected (method ``none``). With the default 10 cm/s these bright stars (V 3.6-6.6)
 almost never exceed the budget once the Moon is 30 deg away (docs/queue.md). At 3 cm/s the
-budget binds, and the baseline table shows what a Moon-distance-only scheduler (astroplan)
-lets through. Outputs go to ``demo_out/`` (queue.csv, queue.json, night.png).
+budget binds, and the baseline table shows what a Moon-distance-only scheduler lets through:
+the same CP-SAT with the usual 30 deg Moon rule (whose gains and losses against the forecast
+end the summary) and astroplan. Outputs go to ``demo_out/`` (queue.csv, queue.json,
+night.png).
 """
 from __future__ import annotations
 
