@@ -15,11 +15,12 @@ against the independent LP bound (bound.py, full resolution). Then the scale cas
 targets, 60 s) and the same night with CP-SAT's default portfolio (the speed baseline of
 this run).
 
-Real forecast: a program drawn like a real one (``program_targets``): the 43 bright RV stars
-of the demo list (V 3.6-6.6, real positions and RVs) as Earth-twin candidates, priority
-6-10, a third of them twice 2 h apart, plus 57 fainter follow-up targets at seeded random
-positions visible that night, V uniform in 8-12, RV uniform in +/-50 km/s, priority 1-5,
-spectral types G2V/K2V/K6V/M2V at random; NEID HR, no correction, 10 cm/s, WIYN-like slews,
+Real forecast: a program drawn like a real one (``queue.testing.program_targets``): the 43
+bright RV stars of the demo list (V 3.6-6.6, real positions, RVs and types) as Earth-twin
+candidates, a third of them twice 2 h apart, plus 57 fainter follow-up targets at seeded random
+positions visible that night, V uniform in 8-12, RV uniform in +/-50 km/s, spectral types
+G2V/K2V/K6V/M2V at random, priorities 1-10 for both; NEID HR, no correction, 10 cm/s, WIYN-like
+slews,
 through ``skyaware_sched.nightly.plan_night`` on a bright-Moon night (2027-04-18, 92% lit)
 and a dark one (2027-04-06).
 

@@ -169,10 +169,11 @@ def visible_random_sky(n: int, seed: int, *, site="kpno", local_date="2027-03-20
 def program_targets(seed: int = 2027, night: str = "2027-04-18", n_faint: int = 57):
     """A target list drawn like a real EPRV program, reproducible with ``seed``: the 43 bright
     RV stars of the demo list (V 3.6-6.6, real positions, RVs and spectral types) as Earth-twin
-    candidates, priority 6-10, a third of them twice 2 h apart; plus ``n_faint`` fainter
-    follow-up targets at random positions visible on ``night`` from Kitt Peak
-    (:func:`visible_random_sky`), V uniform in 8-12, RV uniform in +/-50 km/s, priority 1-5,
-    spectral types G2V/K2V/K6V/M2V at random, no parallax. 20-min exposures throughout."""
+    candidates, a third of them twice 2 h apart; plus ``n_faint`` fainter follow-up targets at
+    random positions visible on ``night`` from Kitt Peak (:func:`visible_random_sky`), V
+    uniform in 8-12, RV uniform in +/-50 km/s, spectral types G2V/K2V/K6V/M2V at random, no
+    parallax. Priorities uniform in 1-10 for both (the two kinds compete for the night), 20-min
+    exposures throughout."""
     rng = np.random.default_rng(seed)
     bright = demo_targets().table
     n_bright = len(bright)
@@ -180,7 +181,7 @@ def program_targets(seed: int = 2027, night: str = "2027-04-18", n_faint: int = 
         "name": bright["name"], "ra": bright["ra"], "dec": bright["dec"],
         "vmag": bright["vmag"], "pmra": bright["pmra"], "pmdec": bright["pmdec"],
         "parallax": bright["parallax"], "rv_kms": bright["rv_kms"], "epoch": bright["epoch"],
-        "exptime_s": 1200.0, "priority": rng.integers(6, 11, n_bright).astype(float),
+        "exptime_s": 1200.0, "priority": rng.integers(1, 11, n_bright).astype(float),
         "visits": rng.choice([1, 1, 2], n_bright), "min_separation_h": 2.0,
         "sptype": bright["sptype"]})
     coords = visible_random_sky(n_faint, seed, local_date=night)
@@ -189,7 +190,7 @@ def program_targets(seed: int = 2027, night: str = "2027-04-18", n_faint: int = 
         "dec": coords.dec.deg, "vmag": rng.uniform(8.0, 12.0, n_faint),
         "pmra": 0.0, "pmdec": 0.0, "parallax": np.nan,
         "rv_kms": rng.uniform(-50.0, 50.0, n_faint), "epoch": 2016.0, "exptime_s": 1200.0,
-        "priority": rng.integers(1, 6, n_faint).astype(float), "visits": 1,
+        "priority": rng.integers(1, 11, n_faint).astype(float), "visits": 1,
         "min_separation_h": 0.0,
         "sptype": rng.choice(["G2V", "K2V", "K6V", "M2V"], n_faint)})
     table = pd.concat([rows, faint], ignore_index=True)
