@@ -57,7 +57,8 @@ def lp_bound(problem: QueueProblem, *, time_limit_s: float = 60.0) -> dict:
     r, c, vals = [], [], []
     row = 0
     for t in np.unique(ct[cv > 0]):
-        gap = max(int(prep.spacing_slots[t]), int(prep.visit_slots[t]) + lead, 1)  # lead <= any gap
+        # lead <= any gap
+        gap = max(int(prep.spacing_slots[t]), int(prep.visit_slots[t]) + lead, 1)
         for v in range(1, int(problem.visits[t])):
             cur = np.flatnonzero((ct == t) & (cv == v))
             prev = np.flatnonzero((ct == t) & (cv == v - 1))

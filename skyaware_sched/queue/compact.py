@@ -27,9 +27,8 @@ from __future__ import annotations
 import numpy as np
 from ortools.sat.python import cp_model
 
-from ..interrupts import stop_on_signal
 from .model import Prepared
-from .params import CONTAMINATION_SCALE, PRIORITY_SCALE, TIE_SCALE, set_params
+from .params import CONTAMINATION_SCALE, PRIORITY_SCALE, TIE_SCALE, set_params, solve_interruptible
 from .problem import QueueProblem
 
 
@@ -207,8 +206,7 @@ class CompactModel:
         set_params(solver, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
                    deterministic_time=deterministic_time, log=log,
                    light_presolve=light_presolve, subsolvers=subsolvers, gap_limit=gap_limit)
-        with stop_on_signal(solver.stop_search):  # Ctrl-C: stop now, then raise Interrupted
-            status = solver.solve(self.model)
+        status = solve_interruptible(solver, self.model)  # a signal stops it at once
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             return solver, status, None
         visits = [(k[0], int(solver.value(self.start[k]))) for k in self.keys

@@ -240,7 +240,11 @@ def _repaired(problem, prep, visits):
         if not bad:
             return visits
         k = max(bad[0], 0)
-        drop = 0 if bad[0] < 0 else k if problem.priority[visits[k][0]] <= problem.priority[visits[k + 1][0]] else k + 1
+        if bad[0] < 0:
+            drop = 0
+        else:  # the lower-priority visit of the pair goes
+            keep_first = problem.priority[visits[k][0]] > problem.priority[visits[k + 1][0]]
+            drop = k + 1 if keep_first else k
         visits.pop(drop)
 
 

@@ -1,5 +1,8 @@
-"""CP-SAT settings shared by every model of the night: integer scales and solver parameters."""
+"""CP-SAT settings shared by every model (the night's and the semester's): integer scales,
+solver parameters and the interruptible solve."""
 from __future__ import annotations
+
+from ..interrupts import stop_on_signal
 
 PRIORITY_SCALE = 100
 TIE_SCALE = 100
@@ -37,3 +40,11 @@ def set_params(solver, *, time_limit_s, num_workers, seed, deterministic_time, l
             params.interleave_search = True
     if gap_limit:
         params.relative_gap_limit = float(gap_limit)
+
+
+def solve_interruptible(solver, model):
+    """``solver.solve(model)`` that a SIGINT/SIGTERM stops at once (then raises
+    :class:`~skyaware_sched.interrupts.Interrupted`); CP-SAT's own handler is off
+    (:func:`set_params`)."""
+    with stop_on_signal(solver.stop_search):
+        return solver.solve(model)

@@ -11,10 +11,9 @@ import time
 import numpy as np
 from ortools.sat.python import cp_model
 
-from ..interrupts import stop_on_signal
 from .greedy import greedy_visits
 from .model import Prepared, candidate_starts
-from .params import PRIORITY_SCALE, TIE_SCALE, CONTAMINATION_SCALE, set_params
+from .params import PRIORITY_SCALE, TIE_SCALE, CONTAMINATION_SCALE, set_params, solve_interruptible
 from .problem import QueueProblem
 from .result import QueueResult, SolverReport, build_result
 
@@ -81,8 +80,7 @@ def solve_time_indexed(problem: QueueProblem, prep: Prepared, *, time_limit_s, n
     set_params(solver, time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
                deterministic_time=deterministic_time, log=log, subsolvers=())
     build_s = time.perf_counter() - t_wall
-    with stop_on_signal(solver.stop_search):  # Ctrl-C: stop now, then raise Interrupted
-        status = solver.solve(model)
+    status = solve_interruptible(solver, model)  # a signal stops it at once
     status_name = solver.status_name(status)
     visits = []
     if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):

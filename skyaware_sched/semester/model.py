@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from ortools.sat.python import cp_model
 
-from ..interrupts import stop_on_signal
+from ..queue.params import set_params, solve_interruptible
 from .problem import SemesterProblem
 
 __all__ = ["SemesterModel", "build_model", "run_model", "regularity_bins", "cadence_cliques",
@@ -211,25 +211,12 @@ def run_model(sm: SemesterModel, limit_s, num_workers, seed, deterministic, gap_
     CP-SAT's deterministic limit (work units, reproducible) with a wall-clock safety net of
     4x; else it is the wall-clock limit."""
     solver = cp_model.CpSolver()
-    params = solver.parameters
-    if subsolvers:
-        params.subsolvers.extend(list(subsolvers))
-    params.num_workers = int(num_workers)
-    params.random_seed = int(seed)
-    params.log_search_progress = bool(log)
-    params.catch_sigint_signal = False  # signals are ours (interrupts.stop_on_signal)
-    if deterministic:
-        params.max_deterministic_time = max(float(limit_s), 0.01)
-        params.max_time_in_seconds = max(4.0 * float(limit_s), 1.0)
-        if num_workers > 1:
-            params.interleave_search = True
-    else:
-        params.max_time_in_seconds = max(float(limit_s), 0.01)
-    if gap_limit:
-        params.relative_gap_limit = float(gap_limit)
+    set_params(solver, time_limit_s=max(4.0 * float(limit_s), 1.0) if deterministic else limit_s,
+               num_workers=num_workers, seed=seed,
+               deterministic_time=limit_s if deterministic else None, log=log,
+               subsolvers=subsolvers, gap_limit=gap_limit)
     t0 = time.perf_counter()
-    with stop_on_signal(solver.stop_search):  # Ctrl-C: stop now, then raise Interrupted
-        status = solver.solve(sm.model)
+    status = solve_interruptible(solver, sm.model)  # a signal stops it at once
     wall = time.perf_counter() - t0
     name = solver.status_name(status)
     plan = None
