@@ -12,6 +12,7 @@ from skyaware_sched import InputError
 from skyaware_sched.cli import main
 from skyaware_sched.forecast import night_grid
 from skyaware_sched.semester import check_plan, plan_semester, read_allocation
+from skyaware_sched.semester.windows import forecast_semester
 from skyaware_sched.sites import load_site
 from skyaware_sched.targets import demo_targets, read_targets
 
@@ -49,11 +50,17 @@ def planned(tmp_path_factory):
 def test_checker_passes_every_planned_visit(planned):
     targets, res, _ = planned
     assert len(res.visits) >= 10
+    assert res.method == "auto"  # the default where the instrument has several methods
     violations, sky = check_plan(res.visits, res.requests, res.allocation, res.grid, targets,
-                                 "kpno", instrument="neid-hr", method="none", budget_ms=0.10,
-                                 acquisition_s=res.acquisition_s, readout_s=res.readout_s)
+                                 "kpno", instrument="neid-hr", method=res.method,
+                                 budget_ms=0.10, acquisition_s=res.acquisition_s,
+                                 readout_s=res.readout_s)
     assert violations.empty, violations.to_string()
     assert (sky["contamination_ms"] <= 0.10).all()
+    # each visit names the correction its exposures use, a real method of the instrument
+    assert (res.visits["method"] == sky["method"]).all()
+    used = {m for joined in res.visits["method"] for m in joined.split("+")}
+    assert used and used <= {"none", "ccf_subtraction", "model_subtraction", "broadband"}
     # every visit inside the allocation as written in the file (halves of the night)
     assert not (res.visits["night"] == "2027-03-04").any()
     # the request is never exceeded
@@ -61,6 +68,18 @@ def test_checker_passes_every_planned_visit(planned):
     assert (c["planned"] <= c["requested"]).all()
     assert res.solver.bound >= res.solver.objective - 1e-9
     assert res.program()["visits_planned"] == len(res.visits)
+
+
+def test_auto_starts_include_every_single_methods(planned):
+    """auto keeps an exposure start wherever one method keeps it (forecast per method here,
+    on the plan's own grid) and nowhere else."""
+    targets, res, _ = planned
+    single = [forecast_semester(targets, res.grid, "kpno", instrument="neid-hr", method=m,
+                                table=None, budget_ms=0.10, acquisition_s=res.acquisition_s,
+                                readout_s=res.readout_s).feasible
+              for m in ("none", "ccf_subtraction", "model_subtraction", "broadband")]
+    assert np.array_equal(res.forecast.feasible, np.any(single, axis=0))
+    assert res.forecast.feasible.sum() >= single[0].sum() > 0
 
 
 def test_checker_catches_planted_faults(planned):

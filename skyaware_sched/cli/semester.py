@@ -29,8 +29,9 @@ def register(sub):
                         "second-half) or start_utc,end_utc (default: every night in full)")
     p.add_argument("--budget", type=float, default=0.10,
                    help="contamination budget per exposure, m/s (default 0.10)")
-    p.add_argument("--method", default="none",
-                   help="correction method (default none; the instrument's error table)")
+    p.add_argument("--method", default=None,
+                   help="correction method, or auto (default: auto where the instrument has "
+                        "more than one method, else its only one)")
     p.add_argument("--step", type=float, default=5.0, help="slot length, minutes (default 5)")
     p.add_argument("--time-limit", type=float, default=120.0,
                    help="the CP-SAT search's limit, deterministic units ~ s (default 120)")

@@ -37,15 +37,18 @@ _EPS_D = 1e-3 / 86400.0
 def forecast_visits(table: pd.DataFrame, targets, site, *, instrument: str, method: str,
                     table_override=None, budget_ms: float, limits=None, readout_s: float,
                     chunk_size: int = 16) -> pd.DataFrame:
-    """Per visit of ``table``: ``ok`` (every exposure observable and under budget) and
-    ``contamination_ms`` (the largest exposure contamination error), from a forecast of
-    each exposure at its exact start (targets in chunks, each chunk's exposures as
-    single-start segments on a 1-minute grid)."""
+    """Per visit of ``table``: ``ok`` (every exposure observable and under budget),
+    ``contamination_ms`` (the largest exposure contamination error) and ``method`` (the
+    correction its exposures use: ``method`` itself, or with ``"auto"`` the choices, in
+    exposure order, joined by "+" where they differ), from a forecast of each exposure at
+    its exact start (targets in chunks, each chunk's exposures as single-start segments on
+    a 1-minute grid)."""
     rows, starts = exposure_jd(table, readout_s)
     t_index = table["target_index"].to_numpy(dtype=int)[rows] if len(rows) else \
         np.zeros(0, int)
     ok = np.ones(len(table), bool)
     worst = np.full(len(table), np.nan)
+    used = [[] for _ in range(len(table))]
     order = np.argsort(t_index, kind="stable")
     unique_t = np.unique(t_index)
     for c in range(0, len(unique_t), chunk_size):
@@ -60,10 +63,15 @@ def forecast_visits(table: pd.DataFrame, targets, site, *, instrument: str, meth
         cols = np.arange(len(sel))
         good = fc.observable[local, cols] & fc.under_budget[local, cols]
         total = np.asarray(fc.total_ms, dtype=float)[local, cols]
-        for r, g, tot in zip(rows[sel], good, total):
+        chosen = np.asarray(fc.method_used)[local, cols]
+        for r, g, tot, m in zip(rows[sel], good, total, chosen):
             ok[r] &= bool(g)
             worst[r] = tot if not np.isfinite(worst[r]) else max(worst[r], tot)
-    return pd.DataFrame({"ok": ok, "contamination_ms": worst}, index=table.index)
+            if str(m) not in used[r]:
+                used[r].append(str(m))
+    return pd.DataFrame({"ok": ok, "contamination_ms": worst,
+                         "method": ["+".join(m) if m else method for m in used]},
+                        index=table.index)
 
 
 def check_plan(table: pd.DataFrame, requests, allocation, grid, targets, site, *,

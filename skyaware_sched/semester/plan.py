@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
-from ..forecast import ObservingLimits, night_grid
+from ..forecast import ObservingLimits, default_method, night_grid
 from ..instruments import load_instrument
 from ..limits import FEASIBILITY_STEP_MIN, SEMESTER_CELLS, TIME_LIMIT_S, WEATHER_RUNS, WORKERS, \
     check, check_count
@@ -40,7 +40,7 @@ __all__ = ["plan_semester"]
 
 
 def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end,
-                  allocation=None, budget=0.10, method: str = "none", step_min: float = 5.0,
+                  allocation=None, budget=0.10, method: str | None = None, step_min: float = 5.0,
                   time_limit_s: float = 120.0, seed: int = 1, weather_runs: int = 200,
                   scheduler=None, workers: int = 2, limits: ObservingLimits | None = None,
                   table=None, gap_limit: float = 0.005, acquisition_s: float | None = None,
@@ -52,7 +52,9 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
     start, end : first and last local night dates (YYYY-MM-DD)
     allocation : None (every night in full), an allocation CSV path, or an Allocation
     budget : contamination budget per exposure, m/s (or a Quantity)
-    method : correction method (an error table must exist; ``table`` overrides it)
+    method : correction method (an error table must exist; ``table`` overrides it), or
+        ``"auto"`` (per exposure the method under budget with the least random error); None:
+        ``auto`` where the instrument has more than one method (``forecast.default_method``)
     step_min : slot length, minutes
     time_limit_s, seed, gap_limit, deterministic : the solver's (:func:`.solve.solve_semester`)
     weather_runs : realisations of the weather (0: none; p_complete then assumes no loss)
@@ -71,6 +73,7 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
         return time.perf_counter()
 
     inst = load_instrument(instrument)
+    method = default_method(inst.id) if method is None else method
     site = load_site(site if site is not None else inst.site)
     limits = limits or ObservingLimits()
     budget_ms = float(u.Quantity(budget, u.m / u.s).value) if hasattr(budget, "unit") \
@@ -122,7 +125,6 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
                           table_override=table, budget_ms=budget_ms, limits=limits,
                           readout_s=readout_s)
     visits, dropped = _keep_checked(visits.assign(**sky), requests)
-    visits["method"] = method
     final = {}
     for (t, n), own in visits.groupby(["target_index", "night_index"]):
         final[(int(t), int(n))] = sorted(own["slot"].astype(int))

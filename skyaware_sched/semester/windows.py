@@ -119,9 +119,11 @@ def forecast_chunk(targets, grid: NightGrid, lst_rad, site_id, instrument, table
            "moon_sep_deg": np.full((n_c, n_s), np.nan, np.float32),
            "total_ms": np.full((n_c, n_s), np.nan, np.float32), "evaluated": len(index)}
     if len(index):
-        (fc,) = forecast_methods(targets, segments, site, instrument=instrument,
-                                 tables=tables, budget=budget_ms * u.m / u.s, limits=limits,
-                                 sample_step_s=grid.step_s, only_observable=True).values()
+        (method,) = tables
+        # with "auto" every method is forecast too; its per-exposure choice is the one kept
+        fc = forecast_methods(targets, segments, site, instrument=instrument, tables=tables,
+                              budget=budget_ms * u.m / u.s, limits=limits,
+                              sample_step_s=grid.step_s, only_observable=True)[method]
         out["feasible"][:, index] = fc.feasible
         out["observable"][:, index] = fc.observable
         out["moon_sep_deg"][:, index] = fc.moon_sep_deg
