@@ -11,6 +11,7 @@ on the task only).
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from concurrent.futures import ProcessPoolExecutor
 
 from .errors import InputError
@@ -50,9 +51,15 @@ def run_tasks(fn, tasks, *, shared=(), scheduler=None, workers: int = 1,
     return out
 
 
-def _set_shared(shared):
+def _start_worker(shared):
+    """A local worker's initializer: the shared arguments, and the signals left to the parent
+    (a worker forked inside :func:`skyaware_sched.interrupts.signals_raise` would turn the
+    parent's SIGTERM into an exception in its task; Ctrl-C reaches the whole process group,
+    and the parent stops the pool)."""
     global _SHARED
     _SHARED = shared
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _call_with_shared(fn, task):
@@ -60,11 +67,25 @@ def _call_with_shared(fn, task):
 
 
 def _in_processes(fn, tasks, shared, workers: int) -> list:
+    """The tasks in ``workers`` local processes. An interruption (SIGINT, SIGTERM: see
+    :mod:`skyaware_sched.interrupts`) or a failed task stops the pool at once: the queued
+    tasks are cancelled and the workers terminated. (Leaving it to the executor's context
+    manager, ``shutdown(wait=True)``, ran every queued task first: a SIGTERM'd ``tables
+    build`` went on computing for minutes.)"""
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_set_shared,
-                             initargs=(shared,)) as pool:
+    before = set(mp.active_children())
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_start_worker,
+                               initargs=(shared,))
+    try:
         futures = [pool.submit(_call_with_shared, fn, task) for task in tasks]
         return [f.result() for f in futures]
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in set(mp.active_children()) - before:  # this pool's processes
+            worker.kill()
+        raise
+    finally:
+        pool.shutdown(wait=True)
 
 
 def _on_dask(fn, tasks, shared, scheduler) -> list:

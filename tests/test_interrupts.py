@@ -91,3 +91,62 @@ def test_ctrl_c_during_the_queue_solve_exits_130_and_writes_nothing(tmp_path):
         "skyaware-sched queue: interrupted (no partial output is left)"]
     assert not out.exists() and list(tmp_path.iterdir()) == []
     assert time.perf_counter() - t0 < 100.0  # the 120 s solve was stopped
+
+
+_SMALL_BUILD = """
+[grid]
+vmag = [8.0, 10.0, 1.0]
+sky_sb = [18.0, 19.0, 1.0]
+
+[grid.dv_kms]
+inner_halfwidth = 15.0
+inner_step = 0.25
+outer_max = 16.0
+outer_step = 1.0
+
+[simulation]
+engine = "fast"
+realizations = 1000
+seed = 1
+dv_chunk = 1
+star_conditions = false
+"""
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for task in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{task}/children") as f:
+            out |= {int(x) for x in f.read().split()}
+    return out
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux /proc")
+def test_sigterm_stops_a_parallel_table_build_at_once(tmp_path):
+    """SIGTERM (what `timeout` and `kill` send) during `tables build --workers 2`: exit 143
+    within seconds, the workers gone and nothing written. The pool used to finish every
+    queued dv chunk first (~120 tasks here, minutes)."""
+    (tmp_path / "small.toml").write_text(_SMALL_BUILD)
+    out = tmp_path / "tables"
+    proc = subprocess.Popen([sys.executable, "-m", "skyaware_sched", "tables", "build",
+                             "--instrument", "neid-hr", "--method", "none", "--config",
+                             str(tmp_path / "small.toml"), "--workers", "2", "--out",
+                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    workers, deadline = set(), time.monotonic() + 120
+    while len(workers) < 2 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.5)
+        workers = _children(proc.pid)
+    assert len(workers) == 2, "the worker pool never started"
+    time.sleep(3.0)  # the workers are simulating
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err[-2000:]
+    assert time.monotonic() - t0 < 15.0
+    assert err.strip().splitlines()[-1] == \
+        "skyaware-sched tables: interrupted (no partial output is left)"
+    for pid in workers:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert not list(out.glob("*.npz")) if out.exists() else True

@@ -79,6 +79,8 @@ def test_bad_options_and_files_are_one_line_exit_2_nothing_written(tmp_path, cap
     (["tables", "build", "--workers", "-3"], "--workers"),
     (["tables", "build", "--config", "{binary}", "--out", "{dir}/t"], "not a text file"),
     (["tables", "show", "--file", "{dir}"], "is a directory"),
+    (["tables", "build", "--out", "{binary}"], "is an existing file; give a directory"),
+    (["tables", "build", "--out", "{binary}/t"], "which is a file; give a directory"),
     (["sky", "--site", "kpno", "--time", "2027-13-45", "--ra", "10", "--dec", "10"],
      "as a time"),
     (["velocity", "--time", "tomorrow"], "as a time"),

@@ -1,6 +1,7 @@
 """``skyaware-sched tables``: build, list and show the contamination-error tables."""
 from __future__ import annotations
 
+import os
 import sys
 import time
 from importlib import resources
@@ -44,6 +45,8 @@ def run_build(args):
     from ..tables.build import BuildConfig, build_tables
 
     check(args.workers, WORKERS, "--workers")
+    if args.out:
+        check_table_dir(Path(args.out))  # before minutes of simulation, not after
     config = BuildConfig.read(args.config)
     if args.out:
         out = Path(args.out)
@@ -57,6 +60,21 @@ def run_build(args):
     total = time.perf_counter() - t0
     print(f"built {len(done)} table(s) in {total:.1f} s into {out}")
     return 0
+
+
+def check_table_dir(out: Path) -> None:
+    """``--out`` of ``tables build``: a directory (new or holding tables) under a writable
+    directory, not a file or a path under one (InputError, before any work)."""
+    for parent in [out, *out.absolute().parents]:
+        if not parent.exists():
+            continue
+        if not parent.is_dir():
+            where = "is an existing file" if parent == out else \
+                f"lies under {parent}, which is a file"
+            raise InputError(f"{where}; give a directory", file=out, field="--out")
+        if not os.access(parent, os.W_OK):
+            raise InputError(f"{parent} is not writable", file=out, field="--out")
+        return
 
 
 def run_list(args):
