@@ -23,7 +23,9 @@ deg, priority 1-4 uniform, V uniform 6-12 and RV uniform +/-60 km/s (AstroQ has 
 are needed for the contamination). One exposure per visit, KPF's overheads (its TOML:
 acquisition 120 s, readout 47 s). The semester: 2027-08-01 + 182 nights at Maunakea, every
 night allocated (``--allocation every``) or a KPF-CC-like 60% of the nights, a quarter of
-them full and the rest halves (``--allocation partial``, seeded).
+them full and the rest halves (``--allocation partial``, seeded). The method is the
+planner's default (``auto``: per slot the correction that keeps the contamination under
+budget with the least random error), the same for every row's exact check.
 
     python bench/bench_semester.py                      # the table
     python bench/bench_semester.py --allocation partial --weather-runs 100
@@ -94,7 +96,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--site", default="maunakea")
     ap.add_argument("--instrument", default="kpf")
-    ap.add_argument("--method", default="none")
+    ap.add_argument("--method", default=None, help="default: the planner's (auto)")
     ap.add_argument("--start", default="2027-08-01")
     ap.add_argument("--nights", type=int, default=182)
     ap.add_argument("--step", type=float, default=5.0)
@@ -165,8 +167,10 @@ def main(argv=None):
     s = res.solver
     t = res.timings
     plan_s = t["windows"] + t["solve"]
-    rows = [("skyaware (forecast; LP + CP-SAT)", len(res.visits), s.objective, 0,
-             res.program()["expected_visits"], plan_s),
+    # planned, over budget at the exact check (the skyaware plan drops those: res.dropped),
+    # and what is left under budget
+    rows = [("skyaware (forecast; LP + CP-SAT)", len(res.visits) + len(res.dropped),
+             s.objective, len(res.dropped), res.program()["expected_visits"], plan_s),
             ("greedy night by night (same forecast)", len(g_table), plan_value(pb, greedy),
              g_over, expected(greedy), greedy_s),
             (f"same planner, {MOON_RULE_DEG:.0f} deg Moon rule (no forecast)", len(m_table),
@@ -178,10 +182,14 @@ def main(argv=None):
           f"({grid.n_slots} a target), {res.instrument}, method {res.method}, budget "
           f"{100 * res.budget_ms:.0f} cm/s, seed {args.seed}")
     print()
-    print(f"{'planner':<46} {'visits':>6} {'priority':>9} {'over budget':>11} "
-          f"{'expected':>8} {'plan s':>7}")
+    print(f"{'planner':<46} {'planned':>7} {'priority':>9} {'over budget':>11} "
+          f"{'under':>6} {'expected':>8} {'plan s':>7}")
     for name, visits, value, over, exp, wall in rows:
-        print(f"{name:<46} {visits:>6d} {value:>9.1f} {over:>11d} {exp:>8.1f} {wall:>7.1f}")
+        print(f"{name:<46} {visits:>7d} {value:>9.1f} {over:>11d} {visits - over:>6d} "
+              f"{exp:>8.1f} {wall:>7.1f}")
+    print("(planned: visits in the plan; over budget: those the exact 1-minute forecast of "
+          "every exposure puts over budget or unobservable, which the skyaware plan drops; "
+          "under: the rest; expected: visits done through the weather realisations)")
     print()
     print(f"skyaware bound {s.bound:.2f}, gap {100 * s.gap:.2f}% ({s.status}); "
           f"Moon-rule plan's own gap {100 * moon_rep.gap:.2f}%")
@@ -192,8 +200,10 @@ def main(argv=None):
         extra = "".join(f" {k} {step[k]:.2f}" if isinstance(step[k], float) else ""
                         for k in ("objective", "bound") if k in step)
         print(f"  step {step['step']:<8} at {step['elapsed_s']:6.1f} s{extra}")
-    print(f"visits dropped by the exact check: {len(res.dropped)}")
-    print(f"ratios: visits skyaware / greedy {len(res.visits) / max(len(g_table), 1):.3f}; "
+    print(f"visits dropped by the exact check: {len(res.dropped)}; skyaware visits by method: "
+          + ", ".join(f"{m} {k}" for m, k in res.visits["method"].value_counts().items()))
+    print(f"ratios: visits under budget skyaware / greedy "
+          f"{len(res.visits) / max(len(g_table) - g_over, 1):.3f}; "
           f"plan time skyaware / greedy {plan_s / max(greedy_s, 1e-9):.0f}x")
     print(f"peak resident memory of a process: {peak_rss_mb():.0f} MB")
     print(f"load average at start {load0[0]:.1f}, at end {os.getloadavg()[0]:.1f} "

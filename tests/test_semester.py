@@ -11,7 +11,9 @@ import pytest
 from skyaware_sched import InputError
 from skyaware_sched.cli import main
 from skyaware_sched.forecast import night_grid
-from skyaware_sched.semester import check_plan, plan_semester, read_allocation
+from skyaware_sched.instruments import load_instrument
+from skyaware_sched.semester import (check_plan, forecast_visits, plan_semester,
+                                     read_allocation)
 from skyaware_sched.semester.windows import forecast_semester
 from skyaware_sched.sites import load_site
 from skyaware_sched.targets import demo_targets, read_targets
@@ -96,7 +98,7 @@ def test_checker_catches_planted_faults(planned):
     last = v.index[-1]
     v.loc[last, ["start_jd", "exposure_start_jd", "end_jd"]] -= 0.4
     violations, _ = check_plan(v, res.requests, res.allocation, res.grid, targets, "kpno",
-                               instrument="neid-hr", method="none", budget_ms=0.10,
+                               instrument="neid-hr", method=res.method, budget_ms=0.10,
                                acquisition_s=res.acquisition_s, readout_s=res.readout_s)
     checks = set(violations["check"])
     assert {"overlap", "allocation", "observable and under budget"} <= checks
@@ -110,7 +112,7 @@ def test_checker_catches_planted_faults(planned):
         w = res.visits.copy()
         w.loc[own.index[1], "night_index"] = own.iloc[0]["night_index"]
         violations, _ = check_plan(w, res.requests, res.allocation, res.grid, targets,
-                                   "kpno", instrument="neid-hr", method="none",
+                                   "kpno", instrument="neid-hr", method=res.method,
                                    budget_ms=0.10, acquisition_s=res.acquisition_s,
                                    readout_s=res.readout_s)
         assert violations["check"].isin(["cadence", "visits per night"]).any()
@@ -191,3 +193,29 @@ def test_cli(tmp_path, capsys):
                "--out", str(bad)])
     assert rc == 2 and not bad.exists()
     assert "error" in capsys.readouterr().err
+
+
+def test_auto_corrects_where_uncorrected_is_over_budget(tmp_path):
+    """Faint stars 20-50 deg from the full Moon (2027-03-20..22 at Kitt Peak): uncorrected
+    most are over 10 cm/s; ``auto`` (the default) plans more visits, each under budget
+    when forecast again with the method it records, which is one of the instrument's."""
+    rows = [{"starname": f"S{k}", "ra": ra, "dec": dec, "vmag": v, "rv_kms": -20.0 + 7 * k,
+             "exptime": 900.0, "n_exp": 1, "n_inter_max": 3, "tau_inter": 1,
+             "n_intra_max": 1, "priority": 1}
+            for k, (ra, dec, v) in enumerate((ra, dec, v) for ra in (140, 160, 190)
+                                             for dec in (25, 35) for v in (10.0, 12.0))]
+    pd.DataFrame(rows).to_csv(tmp_path / "faint.csv", index=False)
+    targets = read_targets(tmp_path / "faint.csv")
+    kw = dict(site="kpno", instrument="neid-hr", start="2027-03-20", end="2027-03-22",
+              weather_runs=0, workers=1, time_limit_s=5, seed=1)
+    auto = plan_semester(targets, **kw)
+    none = plan_semester(targets, method="none", **kw)
+    assert auto.method == "auto" and set(none.visits["method"]) == {"none"}
+    assert len(auto.visits) > len(none.visits)
+    used = set(auto.visits["method"])
+    assert used - {"none"} and used <= set(load_instrument("neid-hr").supported_methods)
+    for method, own in auto.visits.groupby("method"):
+        sky = forecast_visits(own, targets, "kpno", instrument="neid-hr", method=method,
+                              budget_ms=0.10, readout_s=auto.readout_s)
+        assert sky["ok"].all() and (sky["contamination_ms"] <= 0.10).all()
+        assert (sky["method"] == method).all()

@@ -54,7 +54,9 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
     budget : contamination budget per exposure, m/s (or a Quantity)
     method : correction method (an error table must exist; ``table`` overrides it), or
         ``"auto"`` (per exposure the method under budget with the least random error); None:
-        ``auto`` where the instrument has more than one method (``forecast.default_method``)
+        the method of ``table`` if one table is given, else ``auto`` where the instrument
+        has more than one method (``forecast.default_method``)
+    table : the method's ErrorTable, or for ``auto`` a {method: ErrorTable} dict
     step_min : slot length, minutes
     time_limit_s, seed, gap_limit, deterministic : the solver's (:func:`.solve.solve_semester`)
     weather_runs : realisations of the weather (0: none; p_complete then assumes no loss)
@@ -73,7 +75,9 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
         return time.perf_counter()
 
     inst = load_instrument(instrument)
-    method = default_method(inst.id) if method is None else method
+    if method is None:  # as the night queue: one table given, its method; else auto
+        method = table.method if table is not None and not isinstance(table, dict) \
+            else default_method(inst.id)
     site = load_site(site if site is not None else inst.site)
     limits = limits or ObservingLimits()
     budget_ms = float(u.Quantity(budget, u.m / u.s).value) if hasattr(budget, "unit") \

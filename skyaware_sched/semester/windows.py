@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import astropy.units as u
 import numpy as np
 
-from ..forecast import NightGrid, ObservingLimits, forecast_methods, reachable_slots, \
+from ..forecast import AUTO, NightGrid, ObservingLimits, forecast_methods, reachable_slots, \
     share_geometry
 from ..parallel import run_tasks
 from ..sites import load_site
@@ -67,7 +67,8 @@ def forecast_semester(targets, grid: NightGrid, site, *, instrument: str, method
                       scheduler=None, workers: int = 1, only=None) -> SemesterForecast:
     """The forecast of every target at every slot of ``grid`` (see the module docstring).
 
-    ``table`` is the method's ErrorTable (None: the packaged one); ``limits`` the run's
+    ``table`` is the method's ErrorTable (None: the packaged one; for ``auto`` None or a
+    {method: ErrorTable} dict, packaged tables for the others); ``limits`` the run's
     observability limits (the targets' own limits apply too); ``only`` (n_targets,) bool
     the targets to forecast (the others are never feasible, e.g. those without V)."""
     site = load_site(site)
@@ -82,7 +83,9 @@ def forecast_semester(targets, grid: NightGrid, site, *, instrument: str, method
         order = order[np.asarray(only, bool)[order]]
     chunks = [order[i:i + int(chunk_size)] for i in range(0, len(targets), int(chunk_size))]
     texp = np.asarray(targets.exptime_s, dtype=float)
-    shared = (shifted, lst_rad, site.id, instrument, {method: table}, budget_ms, limits,
+    tables = {**table, AUTO: None} if method == AUTO and isinstance(table, dict) else \
+        {method: table}
+    shared = (shifted, lst_rad, site.id, instrument, tables, budget_ms, limits,
               float(np.nanmax(texp)) if len(texp) else 0.0)
     if chunks:
         # the Sun, Moon and observer once, before local worker processes fork (they inherit
@@ -119,7 +122,7 @@ def forecast_chunk(targets, grid: NightGrid, lst_rad, site_id, instrument, table
            "moon_sep_deg": np.full((n_c, n_s), np.nan, np.float32),
            "total_ms": np.full((n_c, n_s), np.nan, np.float32), "evaluated": len(index)}
     if len(index):
-        (method,) = tables
+        method = AUTO if AUTO in tables else next(iter(tables))
         # with "auto" every method is forecast too; its per-exposure choice is the one kept
         fc = forecast_methods(targets, segments, site, instrument=instrument, tables=tables,
                               budget=budget_ms * u.m / u.s, limits=limits,
