@@ -1,7 +1,7 @@
 """skyaware-sched planner: ``streamlit run app/streamlit_app.py`` (``make app``).
 
 Pages (sidebar): Tonight (the optimised queue), Target explorer, Feasibility (a semester),
-Tables (the shipped contamination-error tables), Audit (RV epochs already taken). The app
+Semester (the semester plan: an allocation, the calendar and the completion table), Tables (the shipped contamination-error tables), Audit (RV epochs already taken). The app
 calls the package; every number comes from ``skyaware_sched``. See docs/app.md.
 """
 from __future__ import annotations
@@ -16,10 +16,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 st.set_page_config(page_title="skyaware-sched planner", page_icon=":material/wb_twilight:",
                    layout="wide")
 
-from skyaware_app import audit, common, explorer, feasibility, tables_page, tonight  # noqa: E402
+from skyaware_app import (audit, common, explorer, feasibility, semester_page,  # noqa: E402
+                          tables_page, tonight)
 
 PAGE_MODULES = {"Tonight": tonight, "Target explorer": explorer, "Feasibility": feasibility,
-                "Tables": tables_page, "Audit": audit}
+                "Semester": semester_page, "Tables": tables_page, "Audit": audit}
 
 # every error reaches the user as one line (InputError: what is wrong and where; anything
 # else: an internal error, its traceback in the server log), never as Streamlit's traceback

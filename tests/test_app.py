@@ -328,3 +328,34 @@ def test_user_text_in_an_error_is_not_markdown(table_dir):
     html = MarkdownIt("commonmark").render(error)  # Streamlit's markdown is CommonMark + GFM
     assert "<img" not in html and "<a " not in html  # no image fetched, no link
     assert "![x](http://evil.example/p.png)" in html  # the text itself, shown as text
+
+
+def test_semester_page(table_dir):
+    nights = {"2027-03-10", "2027-03-12", "2027-03-14"}
+    alloc = "date,part\n2027-03-10,full\n2027-03-12,first-half\n2027-03-14,full\n"
+    at = make_app("Semester", target_source="Upload a file",
+                  _test_targets=(demo_csv_text(12).encode(), "twelve.csv"),
+                  semester_alloc_source="Upload a file",
+                  _test_allocation=(alloc.encode(), "alloc.csv"), semester_step=10.0,
+                  semester_runs=10, semester_time_limit=5.0)
+    assert not at.metric                       # nothing is planned before the button
+    at.button(key="semester_run").click().run()
+    assert not at.exception, at.exception
+    m = metrics(at)
+    visits, completion = frame_with(at, "window_start_utc"), frame_with(at, "p_complete")
+    assert len(completion) == 12 and int(m["Visits requested"]) == 12
+    assert 0 < len(visits) == int(m["Visits planned"])
+    assert set(visits["night"]) <= nights                 # only the allocated nights
+    assert (visits["contamination_ms"] <= 0.10).all()     # the sidebar's 10 cm/s
+    assert (completion["planned"] <= completion["requested"]).all()
+    assert len(at.get("image")) == 2                      # the calendar and completion
+    verdict = " ".join(w.value for w in list(at.warning) + list(at.success))
+    assert "Program:" in verdict and "visits planned" in verdict
+    # a changed input asks for the button again; a bad allocation: one line, its name
+    at.session_state["_test_allocation"] = (b"date,part\n2027-03-10,most\n", "bad.csv")
+    at.run()
+    assert not at.metric
+    at.button(key="semester_run").click().run()
+    assert not at.exception
+    (error,) = [e.value for e in at.error]
+    assert "bad.csv" in error and "part" in error and "\n" not in error

@@ -4,7 +4,8 @@ Starts ``streamlit run app/streamlit_app.py`` on a free localhost port with the 
 error tables, drives it with Playwright in Debian's headless Chromium (/usr/bin/chromium;
 scripts/install_browser.sh), on the demo night 2027-03-16 at Kitt Peak (NEID HR).
 
-Run:  python docs/figures/app_screenshots.py
+Run:  python docs/figures/app_screenshots.py            # every page
+      python docs/figures/app_screenshots.py semester   # only the Semester page
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ bet Vir,2027-04-09T04:30:00,600,0.33,0.30
 """
 
 
-def main():
+def main(only=None):
     from playwright.sync_api import sync_playwright
 
     port = free_port()
@@ -63,14 +64,26 @@ def main():
             wait_idle(page)
             set_night(page, 2027, 3, 16)
             page.get_by_text("Exposures queued").wait_for(timeout=120_000)
-            page.wait_for_timeout(2000)
-            page.screenshot(path=str(OUT / "app_tonight.png"), full_page=True)
-            print("wrote", OUT / "app_tonight.png")
+
             def shot(stem):
                 wait_idle(page)
                 page.wait_for_timeout(2000)
                 page.screenshot(path=str(OUT / f"app_{stem}.png"), full_page=True)
                 print("wrote", OUT / f"app_{stem}.png")
+
+            if only is None:
+                shot("tonight")
+            # the demo list over 2027A, every night, the page's defaults (5-min slots)
+            if only in (None, "semester"):
+                page.locator('[data-testid="stSidebar"]').get_by_text(
+                    "Semester", exact=True).click()
+                wait_idle(page)
+                page.get_by_role("button", name="Plan the semester").click()
+                page.get_by_text("Visits planned").wait_for(timeout=600_000)
+                shot("semester")
+            if only == "semester":
+                b.close()
+                return
 
             for name, stem, wait_text in (("Target explorer", "explorer", "Over the semester"),
                                           ("Tables", "tables", "Curves"),
@@ -101,4 +114,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1] if len(sys.argv) > 1 else None)
