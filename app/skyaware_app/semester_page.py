@@ -3,6 +3,7 @@ an allocation, and see the calendar and the completion table
 (skyaware_sched.semester.plan_semester; docs/semester.md)."""
 from __future__ import annotations
 
+import hashlib
 import io
 import tempfile
 from pathlib import Path
@@ -101,7 +102,9 @@ def render(inp: Inputs):
     args = (key, targets, inp.site, inp.instrument, inp.method, start.isoformat(),
             end.isoformat(), allocation, float(inp.budget_cm_s), float(step), int(runs),
             float(limit), table_key(table), table)
-    signature = repr((args[0], *args[2:8], *args[8:13]))
+    upload = None if allocation is None else \
+        (hashlib.sha256(allocation[0]).hexdigest()[:16], allocation[1])
+    signature = repr((args[0], *args[2:7], upload, *args[8:13]))
     if st.button("Plan the semester", key="semester_run", type="primary"):
         st.session_state["_semester_planned"] = signature
     if st.session_state.get("_semester_planned") != signature:

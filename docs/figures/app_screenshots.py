@@ -79,7 +79,7 @@ def main(only=None):
                     "Semester", exact=True).click()
                 wait_idle(page)
                 page.get_by_role("button", name="Plan the semester").click()
-                page.get_by_text("Visits planned").wait_for(timeout=600_000)
+                page.get_by_text("Visits planned", exact=True).wait_for(timeout=600_000)
                 shot("semester")
             if only == "semester":
                 b.close()
