@@ -21,10 +21,10 @@ candidates, a third of them twice 2 h apart, plus 57 fainter follow-up targets a
 positions visible that night, V uniform in 8-12, RV uniform in +/-50 km/s, spectral types
 G2V/K2V/K6V/M2V at random, priorities 1-10 for both; NEID HR, no correction, 10 cm/s, WIYN-like
 slews,
-through ``skyaware_sched.nightly.plan_night`` on a bright-Moon night (2027-04-18, 92% lit)
+through ``skyaware_sched.nightly.plan_night`` on a bright-Moon night (2027-04-18, 97% lit)
 and a dark one (2027-04-06).
 
-    python bench/bench_queue.py            # ~15 min on 2 cores
+    python bench/bench_queue.py            # 13 min on 2 cores at load 8-13
     python bench/bench_queue.py --quick    # 10 s limits, 100 targets, no LP bound
 """
 from __future__ import annotations
@@ -136,8 +136,9 @@ def bench_real(args, limit):
     print(f"\nReal forecast: {len(targets)} targets, V {np.nanmin(targets.vmag):.1f}-"
           f"{np.nanmax(targets.vmag):.1f} (NEID HR, method none, 10 cm/s, WIYN-like slews)")
     for night, label in (("2027-04-18", "bright Moon"), ("2027-04-06", "dark")):
-        plan = plan_night(targets, night, instrument="neid-hr", budget=10 * u.cm / u.s,
-                          time_limit_s=limit, num_workers=args.workers, slews=True,
+        plan = plan_night(targets, night, instrument="neid-hr", method="none",
+                          budget=10 * u.cm / u.s, time_limit_s=limit,
+                          num_workers=args.workers, slews=True,
                           baselines=("greedy", "astroplan"))
         rows = [row(f"CP-SAT {limit:g} s", plan.result)]
         rows += [row({"greedy": "greedy (same forecast)",
@@ -146,6 +147,12 @@ def bench_real(args, limit):
         show(f"{night} ({label}): forecast {plan.forecast_s:.1f} s, load "
              f"{os.getloadavg()[0]:.1f}", rows)
         print(kernel_line(plan.result))
+        w = plan.wins
+        print(f"  against the 30 deg Moon rule (same CP-SAT, same night): "
+              f"{w['exposures_gained']:+d} exposures, {w['science_h_gained']:+.2f} science h, "
+              f"{w['priority_gained']:+g} priority; {w['exposures_the_rule_forbids']} of ours "
+              f"where the rule forbids; {w['rule_over_budget_exposures']} of the rule's "
+              f"{w['rule_exposures']} exposures over the budget")
 
 
 def main():
@@ -194,7 +201,7 @@ def main():
           "the relaxation's); gap_bound, gap_lp = (bound - priority_sum) / bound for it and "
           "for the independent LP bound; over_budget = exposures predicted over 0.10 m/s; "
           "violations = independent checker findings (budget, windows, overheads with astropy "
-          "slews, spacing); night_used = shutter-open fraction of the dark time; phase1_s = "
+          "slews, spacing); night_used = (science + overheads) / dark time; phase1_s = "
           "when CP-SAT's science phase ended (proven or at its share of the limit), phase2_s = "
           "the tie-break phase; wall_s includes both.")
 

@@ -53,7 +53,8 @@ def main():
     t0 = time.perf_counter()
     for night in NIGHTS:
         for budget in BUDGETS_CM_S:
-            plan = plan_night(targets, night, instrument="neid-hr", budget=budget * u.cm / u.s,
+            plan = plan_night(targets, night, instrument="neid-hr", method="none",
+                              budget=budget * u.cm / u.s,
                               time_limit_s=None, deterministic_time=WORK, seed=0,
                               baselines=())
             w = plan.wins
