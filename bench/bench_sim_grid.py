@@ -65,7 +65,10 @@ def main():
           f"sky={sky[i[1]]}, dv={worst_dv[i]:.2f} km/s")
     for m in METHODS[1:]:
         w, _ = grids[m].worst_over_dv()
-        pm = np.sqrt(grids[m].bias_ms ** 2 + grids[m].sigma_ms ** 2 / 1000).max()
+        # the standard error of a 1000-run mean shift: every noise of the paired difference,
+        # the sky's photons (sigma) and the correction's own (the sky fibre's read noise)
+        pm = np.sqrt(grids[m].bias_ms ** 2 + (grids[m].sigma_ms ** 2
+                                              + grids[m].correction_noise_ms ** 2) / 1000).max()
         print(f"{m:<18} worst |bias|+sigma {w.max():.3f} m/s; mean shift seen by a "
               f"1000-realisation run (rms) {pm * 100:.2f} cm/s")
 

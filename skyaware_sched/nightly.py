@@ -51,7 +51,7 @@ from .times import parse_time
 
 __all__ = ["NightPlan", "plan_night", "write_outputs", "summary_text", "exposure_table",
            "target_reasons", "moon_rule_observable", "wins_text", "ASTROPLAN_MOON_SEPARATION_DEG",
-           "MOON_RULE_SEPARATION_DEG", "ASTROPLAN_MAX_TARGETS"]
+           "MOON_RULE_SEPARATION_DEG", "ASTROPLAN_MAX_TARGETS", "NEEDS_SKY_REASON"]
 
 #: the usual Moon-distance rule of the conventional baselines (Moon rule, astroplan), deg
 MOON_RULE_SEPARATION_DEG = 30.0
@@ -60,6 +60,9 @@ ASTROPLAN_MOON_SEPARATION_DEG = MOON_RULE_SEPARATION_DEG
 #: 279 s of a 300 s run for 235 targets)
 ASTROPLAN_MAX_TARGETS = 100
 REASON_ALREADY_OBSERVED = "already observed tonight"
+#: a target observable only where clouds scatter moonlight or twilight (docs/forecast.md)
+NEEDS_SKY_REASON = ("needs a measured sky whenever it is up (clouds under the Moon or "
+                    "twilight; give the sky brightness, --sky)")
 #: short names of the correction methods in the printed queue
 METHOD_ABBREV = {"none": "none", "ccf_subtraction": "ccf", "model_subtraction": "model",
                  "broadband": "bund"}
@@ -345,7 +348,8 @@ def _visits_tonight(targets) -> np.ndarray:
 def target_reasons(fc: Forecast, limits: ObservingLimits, site) -> list[str]:
     """Per target of the forecast, the reason it cannot be scheduled that only the forecast
     knows ('' if none): no magnitude; never above the altitude limit while the Sun is
-    below its limit; above it only while closer to the Moon than the limit."""
+    below its limit; above it only while closer to the Moon than the limit; observable
+    only where the sky must be measured (clouds under the Moon or twilight)."""
     targets = fc.targets
     min_alt = np.fmax(limits.min_altitude_deg if limits.min_altitude_deg is not None
                       else site.min_altitude_deg,
@@ -355,7 +359,9 @@ def target_reasons(fc: Forecast, limits: ObservingLimits, site) -> list[str]:
                                          dtype=float), (len(targets),))
     sep = np.fmax(limits.min_moon_separation_deg, own_sep)
     up = np.asarray(fc.up, bool).any(axis=1)
-    observable = np.asarray(fc.observable, bool).any(axis=1)
+    obs_slots = np.asarray(fc.observable, bool)
+    observable = obs_slots.any(axis=1)
+    unflagged = (obs_slots & ~np.asarray(fc.needs_measured_sky, bool)).any(axis=1)
     vmag = np.asarray(targets.vmag, dtype=float)
     airmass = f" or airmass {limits.max_airmass:g}" if limits.max_airmass else ""
     out = []
@@ -368,6 +374,8 @@ def target_reasons(fc: Forecast, limits: ObservingLimits, site) -> list[str]:
         elif not observable[i]:
             out.append(f"never far enough from the Moon (needs {sep[i]:g} deg) while above "
                        f"the altitude limit ({min_alt[i]:g} deg)")
+        elif not unflagged[i]:
+            out.append(NEEDS_SKY_REASON)
         else:
             out.append("")
     return out

@@ -127,3 +127,24 @@ def test_clouds_without_a_measured_sky_need_one(faint):
     measured = forecast_exposures(faint, slots, instrument="neid-hr", method=AUTO,
                                   conditions=Conditions(transparency=0.7, sky_sb=19.0))
     assert not measured.needs_measured_sky.any() and measured.under_budget.any()
+
+
+def test_a_faint_list_at_new_moon_keeps_its_slots_with_a_correction():
+    """Issue 13: ten demo stars all at V = 10.5 on the new-Moon night 2027-03-07. CCF
+    subtraction and ``auto`` keep at least as many 20-min exposures under 10 cm/s as no
+    correction (before the split of sigma and correction noise, CCF subtraction kept none:
+    its sky fibre's read noise, ~1 m/s whatever the sky, was counted against the budget)."""
+    targets = demo_targets_between(6, 16, 10)
+    targets.vmag = np.full(len(targets), 10.5)
+    slots = night_slots("2027-03-07", "kpno", step=20 * u.min)
+    fcs = forecast_methods(targets, slots, instrument="neid-hr", tables={AUTO: None},
+                           budget=BUDGET_MS * u.m / u.s, exptime_s=1200.0)
+    observable = fcs[AUTO].observable
+    assert np.nanmax(fcs[AUTO].moon_illumination) < 0.01
+    counts = {m: int((f.under_budget & observable).sum()) for m, f in fcs.items()}
+    assert counts["ccf_subtraction"] >= counts["none"] > 0
+    assert counts[AUTO] >= max(counts.values())
+    assert counts["ccf_subtraction"] >= 0.9 * observable.sum()
+    # ... although the correction noise alone is over the budget wherever the star is up
+    ccf = fcs["ccf_subtraction"]
+    assert np.all(ccf.correction_noise_ms[observable] > BUDGET_MS)

@@ -221,3 +221,25 @@ def test_feasibility_treats_no_magnitude_and_semester_requests_like_the_queue(ta
     usable = np.zeros((2, 8), bool)
     usable[:, [0, 1, 2, 5, 6]] = True
     assert spaced_nights(usable, [3.0, 0.0]).tolist() == [2, 5]
+
+
+def test_clouds_under_the_moon_need_a_measured_sky(targets, analytic_table):
+    """Transparency 0.7 under the 98%-lit Moon, no measured sky: every slot a target is up
+    in has moonlight that clouds scatter (docs/forecast.md), so a target the limits allow
+    is not scheduled and its reason says a measured sky is needed; the limits' own reasons
+    come first; with the sky measured the targets are scheduled."""
+    from skyaware_sched.forecast import Conditions
+
+    kw = dict(table=analytic_table, budget=100 * u.m / u.s, step=10 * u.min, time_limit_s=5,
+              deterministic_time=2.0, seed=0, moon_rule=False)
+    cloudy = plan_night(targets, NIGHT, conditions=Conditions(transparency=0.7), **kw)
+    assert cloudy.exposures.empty
+    reasons = dict(zip(cloudy.result.unscheduled["target"], cloudy.result.unscheduled["reason"]))
+    for name in ("Edge", "High", "Multi", "GOnly"):
+        assert reasons[name] == nightly.NEEDS_SKY_REASON
+    assert reasons["NoMag"] == NO_MAGNITUDE_REASON
+    assert reasons["South"].startswith("never above the altitude limit (")
+    measured = plan_night(targets, NIGHT, conditions=Conditions(transparency=0.7, sky_sb=19.0),
+                          **kw)
+    assert not measured.exposures.empty
+    assert nightly.NEEDS_SKY_REASON not in set(measured.result.unscheduled["reason"])

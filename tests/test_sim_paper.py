@@ -203,6 +203,10 @@ def test_what_the_budget_consumes_with_ccf_subtraction(grids):
     i12 = np.argmin(np.abs(V - 12.0))
     assert sub.contamination_ms[i12, -1].max() < 0.1 < sub.correction_noise_ms[i12, -1].min()
     assert 0.7 < sub.contamination_ms[i12, 0].max() < 1.5
+    # issue 13's number at V = 8 / sky = 17: at most 2 cm/s (sky photons only; the
+    # V = 12 / sky = 16 corner cannot reach its 0.3 m/s: docs/simulation.md section 5)
+    i8, s17 = np.argmin(np.abs(V - 8.0)), np.argmin(np.abs(SKY - 17.0))
+    assert 0.005 < sub.contamination_ms[i8, s17].max() <= 0.02
 
 
 def test_model_subtraction_level(grids):

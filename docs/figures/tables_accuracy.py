@@ -18,7 +18,12 @@ import warnings
 import numpy as np
 
 
-def check(table, regimes=((2.0, np.inf), (0.0, 2.0))):
+#: regimes of sky - V (mag) the errors are reported by (docs/tables.md "Accuracy"): beyond
+#: 6 mag the contamination error is below ~18 m/s at any V, the regime of every decision
+REGIMES = ((6.0, np.inf), (5.0, 6.0), (2.0, 5.0), (0.0, 2.0))
+
+
+def check(table, regimes=REGIMES):
     from skyaware_sched.simulate import simulate_grid
 
     dv_nodes = table.dv_kms
