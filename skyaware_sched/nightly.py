@@ -262,7 +262,7 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                             budget=budget_ms * u.m / u.s, limits=limits, conditions=conditions,
                             table=table)
     forecast_s = time.perf_counter() - t0
-    notes += _sky_notes(fc)
+    notes += _sky_notes(fc) + list(fc.notes)
     acquisition_s = inst.acquisition_s if acquisition_s is None else acquisition_s
     overheads = Overheads.from_instrument(inst) if slews else \
         Overheads.fixed(acquisition_s=acquisition_s, readout_s=inst.readout_s)

@@ -232,11 +232,12 @@ def test_segments_equal_separate_runs(targets, table):
 
 
 def test_every_forecast_carries_the_same_arrays(fc, targets, slots, table):
-    from skyaware_sched.forecast import BOOL_ARRAYS, FLOAT_ARRAYS, PER_TIME_ARRAYS, STR_ARRAYS
+    from skyaware_sched.forecast import (BOOL_ARRAYS, FLOAT_ARRAYS, PER_TIME_ARRAYS,
+                                         STR_ARRAYS, TYPE_ARRAYS)
 
     empty = forecast_exposures(targets[[]], slots, "kpno", table=table)
     assert set(fc.arrays) == set(FLOAT_ARRAYS) | set(BOOL_ARRAYS) | set(STR_ARRAYS) \
-        == set(empty.arrays)
+        | set(TYPE_ARRAYS) == set(empty.arrays)
     assert set(fc.per_time) == set(PER_TIME_ARRAYS) == set(empty.per_time)
 
 

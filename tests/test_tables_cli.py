@@ -48,3 +48,29 @@ def test_corrupt_file_exit_2(tmp_path, capsys):
 
 def test_list_runs(capsys):
     assert main(["tables", "list"]) == 0
+
+
+def test_show_names_the_nearest_type(capsys):
+    """A K1 dwarf reads the K2 table (Pecaut & Mamajek 2013: 5170 K vs 5100 K), said so."""
+    assert main(["tables", "show", "--instrument", "neid-hr", "--sptype", "K1V"]) == 0
+    out = capsys.readouterr().out
+    assert "neid-hr / none / K2" in out
+    assert "note: K1V (5170 K) uses K2 (5100 K), the nearest available type" in out
+    assert main(["tables", "show", "--instrument", "neid-hr", "--sptype", "4300",
+                 "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["sptype"] == "K6" and "Teff 4300 K uses K6" in data["sptype_note"]
+
+
+def test_show_refuses_an_unreadable_type(capsys):
+    assert main(["tables", "show", "--instrument", "neid-hr", "--sptype", "X9"]) == 2
+    err = capsys.readouterr().err
+    assert "spectral type" in err and "Traceback" not in err
+
+
+def test_list_names_the_types(capsys):
+    assert main(["tables", "list", "--json"]) == 0
+    rows = {(r["instrument"], r["method"]): r["sptypes"]
+            for r in json.loads(capsys.readouterr().out)}
+    assert rows[("neid-hr", "none")] == ["G2", "K2", "K6", "M2"]
+    assert all(types[0] == "G2" for types in rows.values())

@@ -14,9 +14,12 @@ import numpy as np
 import pytest
 
 from skyaware_sched.instruments import load_instrument
-from skyaware_sched.tables import available_tables, load_table
+from skyaware_sched.tables import available_tables, load_table, shipped_types
+from skyaware_sched.tables.lookup import table_filename
 
 SHIPPED = available_tables()
+#: every shipped file: (instrument, method, spectral type)
+SHIPPED_TYPED = [(i, m, t) for i, m in SHIPPED for t in shipped_types(i, m)]
 NEID = "neid-hr"
 
 
@@ -30,15 +33,20 @@ def test_every_instrument_ships_every_supported_method():
 def test_index_lists_every_file_with_its_checksum():
     index = json.loads(resources.files("skyaware_sched.error_tables")
                        .joinpath("index.json").read_text())
-    listed = {(e["instrument"], e["method"]): e["checksum"] for e in index["tables"]}
-    assert set(listed) == set(SHIPPED)
-    for pair in SHIPPED:
-        assert load_table(*pair).metadata["checksum"] == listed[pair]
+    listed = {(e["instrument"], e["method"], e["sptype"]): e for e in index["tables"]}
+    assert set(listed) == set(SHIPPED_TYPED)
+    for key in SHIPPED_TYPED:
+        assert listed[key]["file"] == table_filename(*key)
+        assert load_table(*key[:2], sptype=key[2]).metadata["checksum"] == \
+            listed[key]["checksum"]
 
 
-@pytest.mark.parametrize("instrument,method", SHIPPED)
-def test_shipped_table_is_simulated_and_supported(instrument, method):
-    table = load_table(instrument, method)  # verifies the file digest and checksum
+@pytest.mark.parametrize("instrument,method,sptype", SHIPPED_TYPED)
+def test_shipped_table_is_simulated_and_supported(instrument, method, sptype):
+    table = load_table(instrument, method, sptype=sptype)  # verifies digest and checksum
+    assert table.sptype == sptype
+    assert table.metadata["star"]["spectral_type"] == f"{sptype}V"
+    assert f"_{sptype}.fits" in table.metadata["star"]["ccf_mask"]
     meta = table.metadata
     assert meta["source"] == "simulate_grid" and meta["engine"] in ("fast", "montecarlo")
     assert method in load_instrument(instrument).supported_methods

@@ -16,13 +16,14 @@ from skyaware_sched.audit import audit_epochs
 from skyaware_sched.errors import InputError
 from skyaware_sched.outputs import csv_text
 
-from .common import MAX_UPLOAD_BYTES, Inputs, current_targets, get_table, show_input_error, \
-    table_key
+from .common import MAX_UPLOAD_BYTES, Inputs, by_type, current_targets, get_table, \
+    show_input_error, table_key
 
 FLAG_COLOURS = alt.Scale(domain=["safe", "at_risk", "over_budget"],
                          range=["#2ca02c", "#ff7f0e", "#d62728"])
 EPOCH_COLUMNS = ["row", "target", "mid_utc", "exptime_s", "altitude_deg", "moon_sep_deg",
-                 "moon_illumination", "sky_solar_sb", "dv_kms", "dominant_component",
+                 "moon_illumination", "sky_solar_sb", "dv_kms", "star_type", "table_sptype",
+                 "dominant_component",
                  "bias_ms", "sigma_ms", "contamination_ms", "flag", "reason", "rv_ms",
                  "rv_corrected_ms"]
 
@@ -34,7 +35,8 @@ def run_audit(epochs_key: str, data: bytes, filename: str, targets_key: str, _ta
     """audit_epochs on an uploaded epochs file (InputError names the uploaded file)."""
     suffix = Path(filename).suffix.lower()
     suffix = suffix if suffix in UPLOAD_TYPES_DOTTED else ".csv"
-    tables = {(instrument, method): _table} if _table is not None else None
+    own = by_type(_table)  # None: each star reads its spectral type's packaged table
+    tables = {(instrument, method): own} if own is not None else None
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"epochs{suffix}"
         path.write_bytes(data)

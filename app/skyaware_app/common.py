@@ -32,7 +32,7 @@ from skyaware_sched.outputs import markdown_text
 from skyaware_sched.sites import load_site, site_ids
 from skyaware_sched.sky import SkyModel
 from skyaware_sched.tables import available_tables as packaged_tables, load_table
-from skyaware_sched.tables.lookup import table_filename
+from skyaware_sched.tables.lookup import PACKAGE_DATA, table_filename
 from skyaware_sched.targets import demo_targets as demo_targets_list, read_targets
 
 #: upload size limit for target and epoch files (bytes)
@@ -219,7 +219,8 @@ def night_plan(targets_key: str, _targets, night: str, site: str, instrument: st
     transparency and sky)."""
     return plan_night(_targets, night, site=site, instrument=instrument, method=method,
                       budget=budget_cm_s * u.cm / u.s, time_limit_s=time_limit_s, seed=0,
-                      step=step_min * u.min, baselines=baselines, table=_table, now=now,
+                      step=step_min * u.min, baselines=baselines, table=by_type(_table),
+                      now=now,
                       observed=dict(observed) or None,
                       conditions=Conditions(transparency=transparency, sky_sb=sky_sb))
 
@@ -235,6 +236,20 @@ def night_sky(targets_key: str, _targets, night: str, site: str, step_min: float
 def night_start_times(night: str, site: str, step_min: float) -> list[str]:
     """The night's exposure start times as UTC "YYYY-MM-DDTHH:MM" strings, every step_min."""
     return [t[:16] for t in night_slots(night, site, step=step_min * u.min).utc.isot]
+
+
+def by_type(table):
+    """What the library's forecast takes for ``table`` (an ErrorTable or, for ``auto``, a
+    {method: ErrorTable} dict): None for packaged tables, so that each target reads the
+    table of its own spectral type (the nearest shipped type, stated in the outputs;
+    docs/spectral_types.md); a table from the user's directory as it is."""
+    if isinstance(table, dict):
+        return {m: t for m, t in table.items() if not _packaged(t)} or None
+    return None if table is None or _packaged(table) else table
+
+
+def _packaged(table) -> bool:
+    return str(getattr(table, "source", "")).startswith(f"{PACKAGE_DATA}/")
 
 
 def table_key(table) -> str:

@@ -19,8 +19,8 @@ from skyaware_sched.sites import load_site
 from skyaware_sched.velocity import dv_by_source
 
 from . import charts
-from .common import Inputs, current_targets, get_table, missing_table_message, plan_for, \
-    show_input_error, shown_table, table_key
+from .common import Inputs, by_type, current_targets, get_table, missing_table_message, \
+    plan_for, show_input_error, shown_table, table_key
 
 #: evening-to-morning sampling of each night for the semester view (local hours after 18:00)
 SEMESTER_HOURS = np.arange(0, 14)
@@ -55,7 +55,7 @@ def semester_forecast(targets_key: str, name: str, _target, start, end, site: st
     n_h = len(SEMESTER_HOURS)
     segments = [epochs[k * n_h:(k + 1) * n_h] for k in range(len(nights))]
     fc = forecast_exposures(_target, segments, site, instrument=instrument, method=method,
-                            budget=budget_cm_s * u.cm / u.s, table=_table)
+                            budget=budget_cm_s * u.cm / u.s, table=by_type(_table))
     return nights, fc
 
 
@@ -97,7 +97,8 @@ def render(inp: Inputs):
     rv = targets.rv_kms[i]
     st.caption(f"V = {vmag:.2f}; RV = " + (f"{rv:.2f} km/s" if np.isfinite(rv) else
                                            "unknown (worst case over dv is taken)")
-               + f"; exposure {targets.exptime_s[i]:.0f} s")
+               + f"; exposure {targets.exptime_s[i]:.0f} s; spectral type "
+               + str(getattr(targets, "star_type", ["G2"] * len(targets))[i]))
     if table is None:
         st.warning(missing_table_message(inp.instrument, inp.method, reason))
     start, end = inp.semester

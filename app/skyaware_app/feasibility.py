@@ -15,9 +15,10 @@ from skyaware_sched.feasibility import assess_feasibility, plot_calendar
 from skyaware_sched.instruments import load_instrument
 from skyaware_sched.outputs import csv_text
 
-from .common import Inputs, current_targets, get_table, show_input_error, table_key
+from .common import Inputs, by_type, current_targets, get_table, show_input_error, table_key
 
-SUMMARY_COLUMNS = ("target", "vmag", "verdict", "best_method", "auto_methods",
+SUMMARY_COLUMNS = ("target", "vmag", "star_type", "table_sptype", "verdict", "best_method",
+                   "auto_methods",
                    "nights_observable",
                    "hours_observable", "nights_under_budget", "hours_under_budget",
                    "best_month", "worst_month", "danger_windows", "min_sky_minus_v",
@@ -32,7 +33,7 @@ def run_feasibility(targets_key: str, _targets, site: str, instrument: str, star
     included; empty: the tables' methods)."""
     return assess_feasibility(_targets, site, instrument=instrument, start=start, end=end,
                               budget=budget_cm_s * u.cm / u.s, step=step_min * u.min,
-                              tables=_tables, methods=list(methods) or None)
+                              tables=by_type(_tables), methods=list(methods) or None)
 
 
 @st.cache_data(show_spinner=False, max_entries=32)

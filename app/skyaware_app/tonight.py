@@ -21,7 +21,8 @@ QUEUE_COLUMNS = {"target": "target", "start_utc": "start UTC", "end_utc": "end U
                  "total_cm_s": "|bias|+sigma (cm/s)",
                  "correction_noise_cm_s": "correction noise (cm/s)",
                  "floor_cm_s": "photon floor (cm/s)", "random_cm_s": "random error (cm/s)",
-                 "priority": "priority"}
+                 "priority": "priority", "star_type": "type",
+                 "table_sptype": "table type"}
 
 
 def queue_frame(ex: pd.DataFrame) -> pd.DataFrame:

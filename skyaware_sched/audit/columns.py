@@ -36,6 +36,9 @@ EPOCH_COLUMN_ALIASES: dict[str, tuple[str, ...]] = {
     "pmdec": ("pmdec_masyr", "pm_dec"),
     "parallax": ("parallax_mas", "plx"),
     "epoch": ("ref_epoch",),
+    # the star's spectral type, else its Teff (docs/spectral_types.md)
+    "sptype": ("spectral_type", "spt", "sp_type", "spectype"),
+    "teff": ("teff_k",),
 }
 #: measured RV columns (m/s unless a unit says otherwise) with their error columns, in
 #: order of precedence: the first present is used, the others are listed as ignored
@@ -55,7 +58,7 @@ TIME_COLUMNS = ("time", "jd", "mjd", "bjd", "rjd")
 #: ``--time-format`` values -> the kind of a numeric time column
 TIME_FORMATS = {"jd_utc": "jd", "bjd_tdb": "bjd", "mjd_utc": "mjd", "rjd": "rjd"}
 TARGET_COLUMNS = ("ra", "dec", "vmag", "rv_kms", "rv_err_kms", "pmra", "pmdec", "parallax",
-                  "epoch")
+                  "epoch", "sptype", "teff")
 #: instrument names as archives write them (lower case, spaces and dashes removed, a
 #: trailing number removed: HARPS03, HARPS15, ESPRESSO18, CORALIE07) -> instrument id
 INSTRUMENT_NAMES = {"harps": "harps", "harpn": "harps-n", "harpsn": "harps-n",

@@ -13,11 +13,12 @@ from astropy.time import Time
 
 from ..ephemeris import SunMoon
 from ..errors import InputError
-from ..forecast import Conditions, forecast_exposures
+from ..forecast import TYPE_ARRAYS, Conditions, forecast_exposures
+from ..forecast.table_types import type_tables
 from ..sites import load_site
 from ..sky.airmass import kasten_young_airmass
 from ..sky.units import sb_to_nl
-from ..tables import load_table
+from ..sptypes import DEFAULT_SPTYPE
 from .reading import EpochTable, read_epochs
 from .result import AuditResult
 from .summary import summarise_targets
@@ -80,6 +81,7 @@ def audit_epochs(epochs, targets=None, *, instrument=None, method: str | None = 
     tl = epochs.targets
     geo = epoch_geometry(ep, tl)
     res, unsafe, tables_used, n_calls = predict_epochs(ep, tl, geo, budget_ms, table)
+    table_notes = res.pop("notes")
     rv_known = np.asarray(tl.rv_known, bool)[ep["target_index"].to_numpy(int)]
     flags, reasons, dominant = flag_epochs(res, unsafe, rv_known, geo, budget_ms,
                                            at_risk_fraction)
@@ -92,7 +94,7 @@ def audit_epochs(epochs, targets=None, *, instrument=None, method: str | None = 
             "ignored_columns": list(epochs.ignored_columns), "forecast_calls": n_calls,
             "n_epochs": len(ep), "time_scale": epochs.time_scale,
             "n_skipped": len(epochs.skipped), "n_corrected": int(out["corrected"].sum()),
-            "target_notes": list(getattr(tl, "notes", []))}
+            "target_notes": list(getattr(tl, "notes", [])) + table_notes}
     return AuditResult(epochs=out, targets=summarise_targets(out), meta=meta,
                        skipped=epochs.skipped.copy())
 
@@ -128,8 +130,10 @@ def epoch_geometry(ep: pd.DataFrame, tl) -> dict:
 
 
 def predict_epochs(ep: pd.DataFrame, tl, geo: dict, budget_ms: float, table=None):
-    """(predicted {array: (n_epochs,)} of :data:`PREDICTED`, unsafe (n_epochs,), tables
-    used {"instrument/method": source}, forecast calls).
+    """(predicted {array: (n_epochs,)} of :data:`PREDICTED` and ``star_type``,
+    ``table_sptype`` (the target's spectral type and that of the table read for it), plus
+    ``notes`` (where the two differ); unsafe (n_epochs,), tables used
+    {"instrument/method/type": source}, forecast calls).
 
     One forecast call per group of epochs sharing target, instrument, method, site,
     exposure time, measured seeing (zenith, on :data:`SEEING_STEP_ARCSEC`) and whether a
@@ -140,6 +144,8 @@ def predict_epochs(ep: pd.DataFrame, tl, geo: dict, budget_ms: float, table=None
     starts = Time(ep["mid_jd_utc"].to_numpy(float), format="jd", scale="utc") \
         - 0.5 * ep["exptime_s"].to_numpy(float) * u.s
     res = {k: np.full(n, np.nan) for k in PREDICTED}
+    res.update({k: np.full(n, DEFAULT_SPTYPE, dtype=object) for k in TYPE_ARRAYS})
+    notes = []
     unsafe = np.zeros(n, bool)
     sky_meas = ep["sky_sb_measured"].to_numpy(float)
     tables_used = {}
@@ -162,7 +168,8 @@ def predict_epochs(ep: pd.DataFrame, tl, geo: dict, budget_ms: float, table=None
                                 else None)
         tab = _table_for(table, inst_id, meth)
         if tab is None:
-            tab = load_table(inst_id, meth)  # the packaged table (cached), named below
+            # the packaged table of the star's type, or the nearest (cached), named below
+            ((_, tab),) = type_tables(target, inst_id, meth)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             fc = forecast_exposures(target, [seg_starts[j:j + 1] for j in range(len(sel))],
@@ -170,12 +177,16 @@ def predict_epochs(ep: pd.DataFrame, tl, geo: dict, budget_ms: float, table=None
                                     budget=budget_ms * u.m / u.s, exptime_s=t_s,
                                     conditions=conditions, table=tab, sample_step_s=step)
         n_calls += 1
-        tables_used[f"{inst_id}/{meth}"] = getattr(tab, "source", "") or \
+        tables_used[f"{inst_id}/{meth}/{tab.sptype}"] = getattr(tab, "source", "") or \
             str(tab.metadata.get("source", ""))
         for key in PREDICTED:
             if key in fc.arrays:
                 res[key][sel] = np.asarray(fc.arrays[key], float)[0]
+        for key in TYPE_ARRAYS:
+            res[key][sel] = np.asarray(fc.arrays[key], str)[0]
+        notes += [n for n in fc.notes if n not in notes]
         unsafe[sel] = np.asarray(fc.arrays["unsafe"], bool)[0]
+    res["notes"] = notes
     return res, unsafe, tables_used, n_calls
 
 
@@ -297,6 +308,9 @@ def _epoch_frame(ep, tl, geo, res, unsafe, rv_known, flags, reasons, dominant,
         "exptime_s": ep["exptime_s"].to_numpy(float), "instrument": ep["instrument"],
         "method": ep["method"], "site": ep["site"], "vmag": np.asarray(tl.vmag, float)[tidx],
         "rv_kms": np.asarray(tl.rv_kms, float)[tidx],
+        # the star's spectral type and that of the error table read for it
+        "star_type": res["star_type"].astype(str),
+        "table_sptype": res["table_sptype"].astype(str),
     })
     for key in GEOMETRY:
         out[key] = geo[key]

@@ -33,7 +33,7 @@ TIME_RANGES = {"jd": (2.44e6, 2.49e6), "bjd": (2.44e6, 2.49e6), "mjd": (4.0e4, 9
                "rjd": (4.0e4, 9.0e4)}
 #: the target columns carried into the epochs' TargetList
 LIST_COLUMNS = ["name", "ra", "dec", "vmag", "pmra", "pmdec", "parallax", "rv_kms",
-                "rv_err_kms", "epoch"]
+                "rv_err_kms", "epoch", "sptype", "teff"]
 #: the columns of ``EpochTable.skipped``
 SKIPPED_COLUMNS = ["row", "target", "instrument", "reason"]
 

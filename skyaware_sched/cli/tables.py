@@ -8,6 +8,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import InputError
+from ..sptypes import DEFAULT_SPTYPE
 
 
 def register(sub):
@@ -18,6 +19,9 @@ def register(sub):
                    help="instrument id (repeatable; default: every packaged instrument)")
     b.add_argument("--method", action="append", metavar="METHOD",
                    help="correction method (repeatable; default: every supported one)")
+    b.add_argument("--sptype", action="append", metavar="TYPE",
+                   help="star's spectral type, e.g. K6 (repeatable; default: the config's "
+                        "[tables] sptypes)")
     b.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask distributed scheduler address (default: local processes)")
     b.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
@@ -32,6 +36,9 @@ def register(sub):
     s = tsub.add_parser("show", help="summary and worst-case grid of one table")
     s.add_argument("--instrument", default="neid-hr", metavar="NAME")
     s.add_argument("--method", default="none")
+    s.add_argument("--sptype", default=None, metavar="TYPE",
+                   help="star's spectral type or Teff in K (default G2); the nearest packaged "
+                        "type is shown, and said so")
     s.add_argument("--file", metavar="NPZ", help="a table file instead of the packaged one")
     s.add_argument("--plot", metavar="DIR", help="write the worst-case heatmap PNG here")
     s.add_argument("--json", action="store_true", help="print JSON")
@@ -55,7 +62,7 @@ def run_build(args):
         out = Path(str(resources.files(PACKAGE_DATA)))
     t0 = time.perf_counter()
     done = build_tables(config, out, instruments=args.instrument, methods=args.method,
-                        scheduler=args.scheduler, max_workers=args.workers,
+                        sptypes=args.sptype, scheduler=args.scheduler, max_workers=args.workers,
                         log=lambda msg: print(msg, file=sys.stderr, flush=True))
     total = time.perf_counter() - t0
     print(f"built {len(done)} table(s) in {total:.1f} s into {out}")
@@ -80,34 +87,40 @@ def check_table_dir(out: Path) -> None:
 def run_list(args):
     # imported on use, not at module level: register() stays cheap (--help)
     from ..outputs import dumps
-    from ..tables import available_tables
+    from ..tables import available_tables, shipped_types
 
-    pairs = available_tables()
+    rows = [(i, m, shipped_types(i, m)) for i, m in available_tables()]
     if args.json:
-        print(dumps([{"instrument": i, "method": m} for i, m in pairs]))
+        print(dumps([{"instrument": i, "method": m, "sptypes": list(t)} for i, m, t in rows]))
     else:
-        for i, m in pairs:
-            print(f"{i:<12} {m}")
+        for i, m, t in rows:
+            print(f"{i:<12} {m:<18} {' '.join(t)}")
     return 0
 
 
 def run_show(args):
     # imported on use, not at module level: register() stays cheap (--help)
     from ..outputs import atomic_output_dir, check_output_dir, dumps
-    from ..tables import load_table
+    from ..tables import load_table, table_type
 
     if args.plot:
         check_output_dir(args.plot, field="--plot")
     if args.file is not None and Path(args.file).is_dir():
         raise InputError("is a directory; expected an error-table .npz file", file=args.file,
                          field="--file")
-    table = load_table(args.instrument, args.method, path=args.file)
+    sptype = _sptype_value(args.sptype)
+    table = load_table(args.instrument, args.method, sptype=sptype, path=args.file)
     summary = table.summary()
+    summary["sptype"] = table.sptype
+    if args.file is None:
+        summary["sptype_note"] = table_type(args.instrument, args.method, sptype).note
     wc = table.worst_case()
     if args.plot:
         from ..tables.plot import plot_instrument
         with atomic_output_dir(args.plot, field="--plot") as tmp:
-            name = f"tables_{table.instrument}_{table.method}.png"
+            # G2 keeps the untyped name, as the table files do
+            typed = "" if table.sptype == DEFAULT_SPTYPE else f"_{table.sptype}"
+            name = f"tables_{table.instrument}_{table.method}{typed}.png"
             plot_instrument([table], Path(tmp) / name)
         summary["plot"] = str(Path(args.plot) / name)
     if args.json:
@@ -118,10 +131,12 @@ def run_show(args):
     g = summary["grid"]
     draws = ("noise propagated, no random draws" if summary["engine"] == "fast"
              else f"{summary['realizations']} realizations")
-    print(f"{table.instrument} / {table.method}  ({summary['source']}, engine "
+    print(f"{table.instrument} / {table.method} / {table.sptype}  ({summary['source']}, engine "
           f"{summary['engine']}: {draws}, seed {summary['seed']}, package "
           f"{summary['package_version']})")
     print(f"file {summary['file']}  checksum {summary['checksum'][:16]}")
+    if summary.get("sptype_note"):
+        print(f"note: {summary['sptype_note']}")
     print(f"grid: V {g['vmag'][0]:g}-{g['vmag'][1]:g} ({g['vmag'][2]}), sky "
           f"{g['sky_sb'][0]:g}-{g['sky_sb'][1]:g} mag/arcsec^2 ({g['sky_sb'][2]}), dv "
           f"{g['dv_kms'][0]:g}..{g['dv_kms'][1]:g} km/s ({g['dv_kms'][2]}); exposure "
@@ -140,3 +155,13 @@ def run_show(args):
     if args.plot:
         print(f"wrote {summary['plot']}")
     return 0
+
+
+def _sptype_value(text):
+    """--sptype as given: a type ("K6V") or a Teff in K ("4400"); None stays None."""
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text

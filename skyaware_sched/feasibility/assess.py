@@ -7,6 +7,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..forecast import AUTO, night_grid, parse_night
+from ..forecast.table_types import group_types, type_notes, type_tables
 from ..instruments import load_instrument
 from ..sites import load_site
 from ..tables import available_tables, load_table
@@ -61,7 +62,14 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
         tables is None and len(inst.supported_methods) > 1)
     if methods is not None:
         methods = [m for m in methods if m != AUTO] or list(inst.supported_methods)
+    packaged = tables is None
     tables, notes = _tables(inst, tables, methods)
+    # per method, the table each target's spectral type reads (docs/spectral_types.md): the
+    # packaged type nearest in Teff; a given table serves every target
+    groups = {m: type_tables(targets, inst.id, m, None if packaged else t)
+              for m, t in tables.items()}
+    notes += type_notes(targets, {m: group_types(g, len(targets)) for m, g in groups.items()},
+                        inst.id)
     notes = list(getattr(targets, "notes", [])) + notes  # derived V, columns not interpreted
     if want_auto and set(tables) != set(inst.supported_methods):
         notes.append("auto needs every method's table: not assessed")
@@ -83,13 +91,16 @@ def assess_feasibility(targets, site=None, *, instrument: str = "neid-hr", start
     chunks = [order[i:i + int(chunk_size)] for i in range(0, n_t, int(chunk_size))]
     texp = np.asarray(targets.exptime_s, dtype=float)
     max_block_s = float(np.nanmax(np.where(np.isfinite(texp), texp, inst.exptime_s)))
-    chunk_tables = {**tables, AUTO: None} if want_auto else tables
+    # packaged tables are loaded by type in the chunks (cached per process)
+    chunk_tables = {m: None for m in tables} if packaged else dict(tables)
+    if want_auto:
+        chunk_tables[AUTO] = None
     args = (grid, lst_rad, phase_of_slot, site.id, inst.id, chunk_tables, budget_ms, limits,
             max_block_s)
 
     results = run_chunks(targets, chunks, keep_all, args, scheduler, int(workers), progress)
     sums = _gather(results, chunks, keep_all, plotted, n_t, grid, method_list)
-    result = summarise(targets, grid, method_list, tables, budget_ms, site, inst, sums,
+    result = summarise(targets, grid, method_list, groups, budget_ms, site, inst, sums,
                        illum_night, plotted, requested_nights, notes)
     result.program.update(program_verdict(outcome, result.program["start"],
                                           result.program["end"], budget_ms))

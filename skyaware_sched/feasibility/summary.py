@@ -14,7 +14,9 @@ from astropy.time import Time
 from .. import velocity as vel
 from ..errors import InputError
 from ..forecast import AUTO, NightGrid
+from ..forecast.table_types import group_types, star_types
 from ..magnitudes import NO_MAGNITUDE_REASON
+from ..sptypes import DEFAULT_SPTYPE
 from .phases import MOON_PHASE_THRESHOLDS, PHASES
 from .result import FeasibilityResult
 from .thresholds import danger_band, min_sky_minus_v
@@ -65,14 +67,17 @@ class TargetFigures:
     min_sky_minus_v: dict      # method -> (n_t,)
     vmag: np.ndarray           # (n_t,) NaN: no magnitude
     auto_mix: list             # (n_t,) "none 80%, model_subtraction 20%": what auto used
+    table_types: dict = field(default_factory=dict)  # method -> (n_t,) table type read
 
 
-def summarise(targets, grid: NightGrid, methods: list, tables: dict, budget_ms: float, site,
+def summarise(targets, grid: NightGrid, methods: list, groups: dict, budget_ms: float, site,
               inst, sums: SlotSums, illum_night, plotted, requested_nights,
               notes) -> FeasibilityResult:
-    """The FeasibilityResult of ``targets`` from the gathered chunk sums."""
-    band = danger_band(tables.get("none", next(iter(tables.values()))))
-    fig = _target_figures(targets, grid, methods, tables, budget_ms, site, sums, band,
+    """The FeasibilityResult of ``targets`` from the gathered chunk sums. ``groups``: per
+    method the tables the targets read by spectral type
+    (:func:`~skyaware_sched.forecast.table_types.type_tables`)."""
+    band = danger_band(reference_table(groups))
+    fig = _target_figures(targets, grid, methods, groups, budget_ms, site, sums, band,
                           requested_nights)
     months = np.array([f"{d.year:04d}-{d.month:02d}" for d in grid.nights])
     month_keys = [str(k) for k in dict.fromkeys(months)]
@@ -90,11 +95,19 @@ def summarise(targets, grid: NightGrid, methods: list, tables: dict, budget_ms: 
         plotted=plotted, slot_total_ms=sums.slot_total_ms,
         slot_observable=sums.slot_observable, budget_ms=budget_ms, site_id=site.id,
         instrument=inst.id,
-        table_sources={m: (getattr(t, "source", "") or t.metadata.get("source", ""))
-                       for m, t in tables.items()}, notes=notes)
+        table_sources={m: "; ".join(dict.fromkeys(
+            getattr(t, "source", "") or t.metadata.get("source", "") for _, t in g))
+            for m, g in groups.items()}, notes=notes)
 
 
-def _target_figures(targets, grid, methods, tables, budget_ms, site, sums: SlotSums, band,
+def reference_table(groups: dict):
+    """The table the danger band is read from: the uncorrected method's (else the first
+    method's), of the G2 star where one reads it (else the first type's)."""
+    group = groups.get("none", next(iter(groups.values())))
+    return next((t for _, t in group if t.sptype == DEFAULT_SPTYPE), group[0][1])
+
+
+def _target_figures(targets, grid, methods, groups, budget_ms, site, sums: SlotSums, band,
                     requested_nights) -> TargetFigures:
     h = grid.step_s / 3600.0
     n_t = len(targets)
@@ -119,16 +132,24 @@ def _target_figures(targets, grid, methods, tables, budget_ms, site, sums: SlotS
         dark_needed=np.clip(req_h - grey_bright, 0.0, dark_h),
         rv_known=np.asarray(targets.rv_known, bool),
         danger=danger_nights(targets, grid, site, band),
-        min_sky_minus_v=_min_sky_minus_v(tables, methods, targets, budget_ms),
+        min_sky_minus_v=_min_sky_minus_v(groups, methods, targets, budget_ms),
+        table_types={m: group_types(g, n_t) for m, g in groups.items()},
         vmag=np.asarray(targets.vmag, dtype=float),
         auto_mix=[auto_mix_text(sums.auto_method_slots, i) for i in range(n_t)])
 
 
-def _min_sky_minus_v(tables, methods, targets, budget_ms) -> dict:
-    """Per method the smallest sky - V meeting the budget; ``auto``: the least any of its
-    methods needs."""
-    out = {m: min_sky_minus_v(tables[m], targets.vmag, targets.exptime_s, budget_ms)
-           for m in methods if m != AUTO}
+def _min_sky_minus_v(groups, methods, targets, budget_ms) -> dict:
+    """Per method the smallest sky - V meeting the budget, each target in its type's table;
+    ``auto``: the least any of its methods needs."""
+    vmag = np.asarray(targets.vmag, dtype=float)
+    texp = np.broadcast_to(np.asarray(targets.exptime_s, dtype=float), vmag.shape)
+    out = {}
+    for m in methods:
+        if m == AUTO:
+            continue
+        out[m] = np.full(vmag.shape, np.nan)
+        for rows, table in groups[m]:
+            out[m][rows] = min_sky_minus_v(table, vmag[rows], texp[rows], budget_ms)
     if AUTO in methods:
         out[AUTO] = np.fmin.reduce(np.stack(list(out.values())), axis=0)
     return out
@@ -287,6 +308,9 @@ def _target_table(targets, grid, methods, f: TargetFigures, sums: SlotSums, verd
         "vmag": np.asarray(targets.vmag, float),
         "vmag_source": np.asarray(getattr(targets, "vmag_source", [""] * len(targets)), str),
         "rv_kms": np.asarray(targets.rv_kms, float),
+        # the star's type and that of the error table read for it (the best method's)
+        "star_type": star_types(targets),
+        "table_sptype": _best_table_types(f, methods),
         "nights_observable": f.nights_obs, "hours_observable": np.round(f.hours_obs, 3),
         "nights_under_budget": f.nights_ub, "hours_under_budget": np.round(f.hours_ub, 3),
         "best_method": f.best, "verdict": verdicts, "reason": reasons,
@@ -308,6 +332,14 @@ def _target_table(targets, grid, methods, f: TargetFigures, sums: SlotSums, verd
     df["hours_requested"] = np.round(f.req_h, 3)
     df["dark_hours_needed"] = np.round(f.dark_needed, 3)
     return df
+
+
+def _best_table_types(f: TargetFigures, methods) -> np.ndarray:
+    """(n_t,) the type of the table the best method read per target (``auto``: the first
+    method's; every method of an instrument ships the same types)."""
+    first = next(m for m in methods if m != AUTO)
+    return np.array([f.table_types.get(str(b), f.table_types[first])[i]
+                     for i, b in enumerate(f.best)], dtype=str)
 
 
 def _program(targets, grid, methods, budget_ms, site, inst, f: TargetFigures,

@@ -11,7 +11,6 @@ from ..errors import InputError
 from ..instruments import load_instrument
 from ..sites import load_site
 from ..sky.model import SkyModel
-from ..tables import load_table
 from .auto import AUTO, REASONS, REQUESTED, choose_methods, ordered, pick
 from .components import ABSENT_SB, block_sky_arrays, dv_search, solar_light
 from .geometry import time_geometry
@@ -21,6 +20,7 @@ from .lookup import worst_case_contamination
 from .observability import block_observability, points_needed
 from .result import Forecast, empty_forecasts, new_forecast
 from .star import effective_vmag, star_losses, worst_case_vmag
+from .table_types import merge_rows, star_types, type_notes, type_tables
 
 __all__ = ["forecast_exposures", "forecast_methods"]
 
@@ -28,7 +28,8 @@ __all__ = ["forecast_exposures", "forecast_methods"]
 CONTAMINATION_ARRAYS = ("bias_ms", "sigma_ms", "total_ms", "correction_noise_ms", "floor_ms",
                         "random_ms", "visit_total_ms", "visit_random_ms")
 #: the arrays that depend on the correction method (``auto`` takes them from its choice)
-METHOD_ARRAYS = CONTAMINATION_ARRAYS + ("vmag_eff", "unsafe", "under_budget", "feasible")
+METHOD_ARRAYS = CONTAMINATION_ARRAYS + ("vmag_eff", "unsafe", "under_budget", "feasible",
+                                        "table_sptype")
 #: solar components that clouds scatter into the fibre (zodiacal light they only dim)
 CLOUD_SCATTERED = ("moon", "twilight")
 
@@ -104,7 +105,8 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
     limits = limits or ObservingLimits()
     conditions = conditions or Conditions()
     budget_ms = _budget_ms(budget, budget_applies_to)
-    tables = {m: (t if t is not None else load_table(inst.id, m)) for m, t in tables.items()}
+    table_sets = {m: type_tables(targets, inst.id, m, t) for m, t in tables.items()}
+    tables = {m: ts[0][1] for m, ts in table_sets.items()}
     segments = as_segments(starts)
     blocks = exposure_blocks(targets, inst.exptime_s, exptime_s, exposures_per_visit)
     if len(targets) == 0 or sum(len(seg) for seg in segments) == 0:
@@ -139,11 +141,16 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
 
     # per method: the table lookups and the budget
     out = {}
-    for method, table in tables.items():
-        v_eff = effective_vmag(worst_case_vmag(targets), losses, table, inst, site.extinction_v,
-                               conditions.transparency)
-        best = worst_case_contamination(table, light, search, v_eff, exptime_grid, sg,
-                                        needed)
+    for method, groups in table_sets.items():
+        v_eff, best, used = None, None, np.empty(n_t, dtype=object)
+        for rows, table in groups:
+            ve = effective_vmag(worst_case_vmag(targets), losses, table, inst,
+                                site.extinction_v, conditions.transparency)
+            where = needed if len(groups) == 1 else np.logical_and(
+                rows[:, None], np.ones((n_t, sg.n_grid), bool) if needed is None else needed)
+            b = worst_case_contamination(table, light, search, ve, exptime_grid, sg, where)
+            v_eff, best = merge_rows(rows, ve, v_eff), merge_rows(rows, b, best)
+            used[rows] = table.sptype
         arrays = dict(common)
         arrays["vmag_eff"] = sg.at_mid(v_eff)
         arrays.update(best)
@@ -152,6 +159,8 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
                                 common["needs_measured_sky"]))
         arrays["up"] = blockgeo.up
         arrays["method_used"] = np.full(observable.shape, method)
+        arrays["star_type"] = np.repeat(star_types(targets)[:, None], observable.shape[1], 1)
+        arrays["table_sptype"] = np.repeat(used.astype(str)[:, None], observable.shape[1], 1)
         arrays["method_reason"] = np.full(observable.shape, REQUESTED)
         if only_observable:
             for key in CONTAMINATION_ARRAYS:
@@ -162,8 +171,11 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
         forecast.starts = sg.starts
         forecast.arrays = arrays
         forecast.per_time = {k: v.copy() for k, v in per_time.items()}
+        forecast.notes = type_notes(targets, {method: used}, inst.id)
     if want_auto:
         out[AUTO] = _auto(out, ordered(inst.supported_methods), common)
+        out[AUTO].notes = type_notes(targets, {m: out[m].table_sptype[:, 0]
+                                               for m in inst.supported_methods}, inst.id)
     return out
 
 

@@ -8,10 +8,11 @@ import pandas as pd
 from astropy.time import Time
 
 from ..outputs import iso_utc
+from ..sptypes import DEFAULT_SPTYPE
 from .grid import SampleGrid
 
-__all__ = ["Forecast", "FLOAT_ARRAYS", "BOOL_ARRAYS", "STR_ARRAYS", "PER_TIME_ARRAYS",
-           "new_forecast", "empty_forecasts"]
+__all__ = ["Forecast", "FLOAT_ARRAYS", "BOOL_ARRAYS", "STR_ARRAYS", "TYPE_ARRAYS",
+           "PER_TIME_ARRAYS", "new_forecast", "empty_forecasts"]
 
 #: the arrays every Forecast carries (an empty forecast has them too)
 FLOAT_ARRAYS = ("altitude_deg", "altitude_end_deg", "airmass", "azimuth_deg", "moon_sep_deg",
@@ -22,6 +23,8 @@ FLOAT_ARRAYS = ("altitude_deg", "altitude_end_deg", "airmass", "azimuth_deg", "m
 BOOL_ARRAYS = ("unsafe", "observable", "under_budget", "feasible", "up", "needs_measured_sky")
 #: the correction method each exposure uses and why (``auto`` chooses per exposure)
 STR_ARRAYS = ("method_used", "method_reason")
+#: the target's spectral type and the type of the error table read for it
+TYPE_ARRAYS = ("star_type", "table_sptype")
 PER_TIME_ARRAYS = ("sun_alt_deg", "moon_alt_deg", "moon_illumination")
 
 
@@ -32,7 +35,9 @@ class Forecast:
     ``starts`` (Time, n_slots) are the block start times; ``block_s`` (n_targets,) the block
     duration (exposure time x exposures per visit). ``method`` is what was asked for
     (``"auto"`` included); the arrays ``method_used`` and ``method_reason`` say which correction
-    each exposure uses and why. Use :meth:`frame` for a tidy table.
+    each exposure uses and why; ``star_type`` and ``table_sptype`` the target's spectral type
+    and that of the error table read for it (docs/spectral_types.md), ``notes`` where they
+    differ. Use :meth:`frame` for a tidy table.
     """
 
     targets: object
@@ -46,6 +51,8 @@ class Forecast:
     block_s: np.ndarray
     arrays: dict = field(default_factory=dict)
     per_time: dict = field(default_factory=dict)
+    #: sentences for the outputs (e.g. a target's type read from the nearest type's table)
+    notes: list = field(default_factory=list)
 
     def __getattr__(self, name):
         arrays = self.__dict__.get("arrays", {})
@@ -98,6 +105,8 @@ def empty_forecasts(targets, segments: list, methods, *, instrument: str, site_i
         forecast.arrays.update({k: np.zeros((n_t, n_slots), bool) for k in BOOL_ARRAYS})
         forecast.arrays["method_used"] = np.full((n_t, n_slots), method)
         forecast.arrays["method_reason"] = np.full((n_t, n_slots), "")
+        for key in TYPE_ARRAYS:
+            forecast.arrays[key] = np.full((n_t, n_slots), DEFAULT_SPTYPE)
         forecast.per_time = {k: np.full(n_slots, np.nan) for k in PER_TIME_ARRAYS}
     return out
 

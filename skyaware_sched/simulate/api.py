@@ -225,7 +225,10 @@ def _metadata(setup: Setup, method, engine, exptime_s, realizations, seed):
                 "grid_kms": [float(setup.v[0]), float(setup.v[-1])],
                 "fit_window_kms": 20.0, "lines_used": int(setup.op.lines_used),
                 "fwhm_kms": setup.fit0.fwhm_kms, "contrast": setup.fit0.contrast,
-                "zero_point_kms": setup.rv0},
+                "zero_point_kms": setup.rv0,
+                # the solar sky's CCF through the star's mask (docs/spectral_types.md 5.3)
+                "sky_fwhm_kms": setup.sky_fit0.fwhm_kms,
+                "sky_contrast": setup.sky_fit0.contrast},
         "sign": "bias > 0: RV pulled toward +dv (dv = v_contaminant - v_star)",
         "variance_scaling": ("sigma(t)^2 = (var_sky_photon*(1+r_nonsolar) + var_star)*t_sim/t "
                              "+ var_read*(t_sim/t)^2; correction_noise(t)^2 = "

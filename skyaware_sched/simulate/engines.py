@@ -50,6 +50,7 @@ import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -182,6 +183,14 @@ class Setup:
         self.dv_chunk = int(dv_chunk)
         self._dv_cache: dict[float, tuple] = {}
         self._fibre_is_scaled_sky: bool | None = None
+
+    @cached_property
+    def sky_fit0(self):
+        """Gaussian fit to the solar sky's noiseless CCF at dv = 0 through the star's mask
+        (the contaminant's width and depth in the peak-pulling law,
+        docs/spectral_types.md section 5.3); computed once, on first use."""
+        sky = np.asarray(self.fm.sky_template([0.0]), dtype=float)[0]
+        return fit_gaussian(self.v, self.op(sky), center_kms=self.op.center_kms)
 
     def capabilities(self) -> dict:
         return {"sky_fibre": self.has_sky_fibre, "bundle": bool(np.isfinite(self.bundle_unit))}

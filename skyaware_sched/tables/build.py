@@ -26,6 +26,7 @@ from ..simulate.api import get_setup
 from ..simulate.conditions import condition_offsets
 from .format import FLOOR_ARRAY, KIND, SCHEMA_VERSION, TableError, canonical_json, \
     read_table_file, write_table_file
+from ..sptypes import DEFAULT_SPTYPE, parse_sptype, teff_of
 from .lookup import table_filename
 
 #: Laws of the stored fields (interfaces.md "Simulator grid API", simulate/engines.py):
@@ -256,18 +257,31 @@ DEFINITIONS = {
     "contamination_error": "|bias| + sigma (the budget's number)",
     "random_error": "sqrt(floor^2 + correction_noise^2 + sigma^2); the systematic one is |bias|",
 }
-#: the star the shipped tables are computed for: the simulator's solar-type spectrum (star
-#: and sky share it, Roy et al. 2020 sect. 2.1); a spectral-type axis would change this block
+#: the star of the G2 tables: the simulator's solar-type spectrum (star and sky share it, Roy
+#: et al. 2020 sect. 2.1); other types: their template, SED and mask, the sky solar
+#: (docs/spectral_types.md)
 DEFAULT_SPECTRAL_TYPE = "G2V"
 
 
 def star_block(simulator_metadata: dict, spectral_type: str = DEFAULT_SPECTRAL_TYPE) -> dict:
-    """The table's star: spectral type, spectrum and CCF mask (from the simulator's metadata)."""
+    """The table's star: spectral type, spectrum, SED and CCF mask (from the simulator's
+    metadata)."""
     ccf = simulator_metadata.get("ccf", {})
+    star = simulator_metadata.get("star") or {}
     return {"spectral_type": spectral_type,
             "spectrum": simulator_metadata.get("spectrum"),
+            "sed": star.get("sed"), "sky_spectrum": star.get("sky_spectrum"),
             "ccf_mask": ccf.get("mask"), "ccf_weight": ccf.get("weight"),
-            "ccf_fwhm_kms": ccf.get("fwhm_kms")}
+            "ccf_fwhm_kms": ccf.get("fwhm_kms"), "ccf_contrast": ccf.get("contrast"),
+            "sky_ccf_fwhm_kms": ccf.get("sky_fwhm_kms"),
+            "sky_ccf_contrast": ccf.get("sky_contrast")}
+
+
+def _sptype_argument(sptype) -> str | None:
+    """The simulator's ``sptype`` for a table type: None for G2 (the paper's star, so the G2
+    tables stay exactly those of the untyped simulator), else the type code."""
+    code = parse_sptype(sptype or DEFAULT_SPTYPE).code
+    return None if code == DEFAULT_SPTYPE else code
 
 
 # -- generation from the simulator -----------------------------------------------------------
@@ -326,6 +340,7 @@ class BuildConfig:
         sel = data.get("tables", {})
         self.instruments = list(sel.get("instruments", []))
         self.methods = list(sel.get("methods", []))
+        self.sptypes = [parse_sptype(t).code for t in sel.get("sptypes", [DEFAULT_SPTYPE])]
 
     @classmethod
     def read(cls, path=None) -> "BuildConfig":
@@ -370,13 +385,14 @@ def _simulate_chunk(task: dict) -> dict:
     out = {"i_chunk": task["i_chunk"], "methods": {}}
     if task["i_chunk"] == 0 and task["star_conditions"]:
         # once per instrument, on the worker's cached set-up (the same star and pipeline)
-        out["star_conditions"] = condition_offsets(get_setup(task["instrument"]))
+        out["star_conditions"] = condition_offsets(get_setup(task["instrument"],
+                                                             sptype=task.get("sptype")))
     V, S, D = (np.asarray(task[k], dtype=np.float64) for k in ("vmag", "sky_sb", "dv_kms"))
     seed = chunk_seed(task["seed"], task["i_chunk"])
     for method in task["methods"]:
         call = lambda v, s, d: simulate.simulate_grid(  # noqa: E731
             task["instrument"], method, v, s, d, engine=task["engine"],
-            realizations=task["realizations"], seed=seed)
+            realizations=task["realizations"], seed=seed, sptype=task.get("sptype"))
         try:
             grid = call(V, S, D)
             res = {k: np.asarray(getattr(grid, k), dtype=np.float64) for k in _GRID_KEYS}
@@ -410,13 +426,15 @@ def _cell_by_cell(call, V, S, D):
 
 
 def build_instrument(instrument: str, config: BuildConfig, *, methods=None, scheduler=None,
-                     max_workers=None) -> dict:
-    """Simulate the tables of one instrument; ``{method: (arrays, metadata)}``.
+                     max_workers=None, sptype=None) -> dict:
+    """Simulate the tables of one instrument for a star of type ``sptype`` (None: G2);
+    ``{method: (arrays, metadata)}``.
 
     ``scheduler``: None (local processes, ``max_workers``; 1 = in this process), a Dask
     scheduler address, or a ``dask.distributed.Client``.
     """
     inst = load_instrument(instrument)
+    code = parse_sptype(sptype or DEFAULT_SPTYPE).code
     methods = list(methods or inst.supported_methods)
     for method in methods:
         if method not in inst.supported_methods:
@@ -429,7 +447,8 @@ def build_instrument(instrument: str, config: BuildConfig, *, methods=None, sche
               "sky_sb": config.sky_sb.tolist(), "dv_kms": dv[i:i + n].tolist(),
               "i_chunk": i // n, "engine": config.engine,
               "realizations": config.realizations, "seed": config.seed,
-              "star_conditions": config.star_conditions}
+              "star_conditions": config.star_conditions,
+              "sptype": _sptype_argument(sptype)}
              for i in range(0, dv.size, n)]
     chunks = run_tasks(_simulate_chunk, tasks, scheduler=scheduler,
                        workers=min(max_workers or os.cpu_count() or 1, len(tasks)))
@@ -456,24 +475,26 @@ def build_instrument(instrument: str, config: BuildConfig, *, methods=None, sche
                                          "spawns (i_vmag, i_sky, i_dv_in_chunk) from it",
                             "build_config": config.as_dict(),
                             "simulator_errors": len(failed),
-                            "star": star_block(sim_meta),
+                            "star": star_block(sim_meta, f"{code}V"),
                             "definitions": DEFINITIONS,
                             **({"star_conditions": conditions} if conditions else {})})
     return out
 
 
 def build_table(instrument: str, method: str, config: BuildConfig, *, scheduler=None,
-                max_workers=None):
+                max_workers=None, sptype=None):
     """One table: ``(arrays, metadata)`` ready for ``write_table_file``."""
     return build_instrument(instrument, config, methods=[method], scheduler=scheduler,
-                            max_workers=max_workers)[method]
+                            max_workers=max_workers, sptype=sptype)[method]
 
 
 def build_tables(config: BuildConfig, out_dir, *, instruments=None, methods=None,
-                 scheduler=None, max_workers=None, log=print) -> list[dict]:
-    """Build every selected instrument x supported method; write files and ``index.json``."""
+                 sptypes=None, scheduler=None, max_workers=None, log=print) -> list[dict]:
+    """Build every selected instrument x supported method x spectral type (``sptypes``,
+    else the config's ``[tables] sptypes``); write files and ``index.json``."""
     out_dir = Path(out_dir)
     ids = list(instruments or config.instruments or instrument_ids())
+    types = [parse_sptype(t).code for t in (sptypes or config.sptypes)]
     done = []
     for inst_id in ids:
         inst = load_instrument(inst_id)
@@ -481,21 +502,23 @@ def build_tables(config: BuildConfig, out_dir, *, instruments=None, methods=None
                   if not (methods or config.methods) or m in (methods or config.methods)]
         if not wanted:
             continue
-        t0 = time.perf_counter()
-        tables = build_instrument(inst.id, config, methods=wanted, scheduler=scheduler,
-                                  max_workers=max_workers)
-        dt = time.perf_counter() - t0
-        for method, (arrays, meta) in tables.items():
-            path = out_dir / table_filename(inst.id, method)
-            checksum = write_table_file(path, arrays, meta)
-            log(f"{inst.id}/{method}: {path.name} {path.stat().st_size / 1e6:.2f} MB "
-                f"checksum {checksum[:12]}")
-            done.append({"instrument": inst.id, "method": method, "file": path.name,
-                         "checksum": checksum, "bytes": path.stat().st_size})
-        log(f"{inst.id}: {len(tables)} table(s) simulated in {dt:.1f} s")
-        for d in done[-len(tables):]:
-            d["instrument_seconds"] = round(dt, 1)
-        write_index(out_dir, log=log)
+        for code in types:
+            t0 = time.perf_counter()
+            tables = build_instrument(inst.id, config, methods=wanted, scheduler=scheduler,
+                                      max_workers=max_workers, sptype=code)
+            dt = time.perf_counter() - t0
+            for method, (arrays, meta) in tables.items():
+                path = out_dir / table_filename(inst.id, method, code)
+                checksum = write_table_file(path, arrays, meta)
+                log(f"{inst.id}/{method}/{code}: {path.name} {path.stat().st_size / 1e6:.2f} MB "
+                    f"checksum {checksum[:12]}")
+                done.append({"instrument": inst.id, "method": method, "sptype": code,
+                             "file": path.name, "checksum": checksum,
+                             "bytes": path.stat().st_size})
+            log(f"{inst.id} {code}: {len(tables)} table(s) simulated in {dt:.1f} s")
+            for d in done[-len(tables):]:
+                d["instrument_seconds"] = round(dt, 1)
+            write_index(out_dir, log=log)
     return done
 
 
@@ -511,8 +534,10 @@ def write_index(out_dir, log=print) -> list[dict]:
         except TableError as exc:
             log(f"index.json: left out {path.name} ({exc})")
             continue
+        sptype = parse_sptype((meta.get("star") or {}).get("spectral_type")
+                              or DEFAULT_SPTYPE).code
         entries.append({"instrument": meta["instrument"], "method": meta["method"],
-                        "file": path.name, "checksum": meta["checksum"]})
-    entries.sort(key=lambda e: (e["instrument"], e["method"]))
+                        "sptype": sptype, "file": path.name, "checksum": meta["checksum"]})
+    entries.sort(key=lambda e: (e["instrument"], e["method"], -teff_of(e["sptype"])))
     (out_dir / "index.json").write_text(canonical_json({"tables": entries}).decode() + "\n")
     return entries

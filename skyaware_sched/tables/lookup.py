@@ -57,6 +57,7 @@ from importlib import resources
 import numpy as np
 
 from ..errors import InputError
+from ..sptypes import DEFAULT_SPTYPE, TypeChoice, nearest_type, parse_sptype, teff_of
 from .conditions import StarConditions
 from .format import AXES, FLOOR_ARRAY, TableError, read_table_bytes, read_table_file
 
@@ -84,9 +85,26 @@ class LookupFlag(enum.IntFlag):
     NO_DATA = 128     #: the table has no simulated value here (NaN cell): outputs NaN
 
 
-def table_filename(instrument: str, method: str) -> str:
-    """File name of a packaged table: ``<instrument>__<method>.npz``."""
-    return f"{instrument}__{method}.npz"
+def table_filename(instrument: str, method: str, sptype: str | None = None) -> str:
+    """File name of a packaged table: ``<instrument>__<method>.npz`` for the G2 star (the
+    paper's, and the default), ``<instrument>__<method>__<type>.npz`` for another type
+    ("K6"; docs/spectral_types.md)."""
+    code = DEFAULT_SPTYPE if sptype is None else parse_sptype(sptype).code
+    if code == DEFAULT_SPTYPE:
+        return f"{instrument}__{method}.npz"
+    return f"{instrument}__{method}__{code}.npz"
+
+
+def _parse_filename(name: str) -> tuple[str, str, str] | None:
+    """(instrument, method, type) of a table file name, None if it is not one."""
+    if not (name.endswith(".npz") and "__" in name):
+        return None
+    parts = name[:-4].split("__")
+    if len(parts) == 2:
+        return parts[0], parts[1], DEFAULT_SPTYPE
+    if len(parts) == 3:
+        return parts[0], parts[1], parts[2]
+    return None
 
 
 class _Axis:
@@ -180,6 +198,9 @@ class ErrorTable:
         self.source = source
         self.instrument = metadata["instrument"]
         self.method = metadata["method"]
+        # the star the table is computed for (metadata "star"; tables without it: G2)
+        star = metadata.get("star") or {}
+        self.sptype = parse_sptype(star.get("spectral_type") or DEFAULT_SPTYPE).code
         self.exptime_s = float(metadata["exptime_s"])
         self.vmag = np.asarray(arrays["vmag"], dtype=np.float64)
         self.sky_sb = np.asarray(arrays["sky_sb"], dtype=np.float64)
@@ -438,31 +459,61 @@ class ErrorTable:
 
 
 @lru_cache(maxsize=64)
-def _load_packaged(instrument: str, method: str) -> ErrorTable:
-    name = table_filename(instrument, method)
+def _load_packaged(instrument: str, method: str, sptype: str = DEFAULT_SPTYPE) -> ErrorTable:
+    name = table_filename(instrument, method, sptype)
     res = resources.files(PACKAGE_DATA).joinpath(name)
     if not res.is_file():
         known = ", ".join(f"{i}/{m}" for i, m in available_tables()) or "none"
         raise InputError(f"no packaged error table for instrument '{instrument}' and method "
                          f"'{method}' (available: {known})", field="instrument/method")
     arrays, metadata = read_table_bytes(res.read_bytes(), file=f"{PACKAGE_DATA}/{name}")
-    if metadata["instrument"] != instrument or metadata["method"] != method:
-        raise TableError(f"table holds {metadata['instrument']}/{metadata['method']}, not "
-                         f"{instrument}/{method}", file=name)
-    return ErrorTable(arrays, metadata, source=f"{PACKAGE_DATA}/{name}")
+    table = ErrorTable(arrays, metadata, source=f"{PACKAGE_DATA}/{name}")
+    if metadata["instrument"] != instrument or metadata["method"] != method \
+            or table.sptype != sptype:
+        raise TableError(f"table holds {metadata['instrument']}/{metadata['method']}/"
+                         f"{table.sptype}, not {instrument}/{method}/{sptype}", file=name)
+    return table
+
+
+@lru_cache(maxsize=1)
+def _packaged_files() -> tuple[tuple[str, str, str], ...]:
+    out = []
+    for res in resources.files(PACKAGE_DATA).iterdir():
+        parsed = _parse_filename(res.name)
+        if parsed is not None:
+            out.append(parsed)
+    return tuple(sorted(out))
 
 
 def available_tables() -> list[tuple[str, str]]:
-    """(instrument, method) pairs of the packaged tables."""
-    out = []
-    for res in resources.files(PACKAGE_DATA).iterdir():
-        if res.name.endswith(".npz") and "__" in res.name:
-            out.append(tuple(res.name[:-4].split("__", 1)))
-    return sorted(out)
+    """(instrument, method) pairs of the packaged tables (any spectral type)."""
+    return sorted({(i, m) for i, m, _ in _packaged_files()})
 
 
-def load_table(instrument: str, method: str, *, path=None) -> ErrorTable:
-    """The packaged table for ``instrument`` and correction ``method`` (cached), or a file.
+def shipped_types(instrument: str, method: str) -> tuple[str, ...]:
+    """Spectral types (codes, hottest first) with a packaged table for ``instrument`` and
+    ``method``; () if none."""
+    types = [t for i, m, t in _packaged_files() if i == instrument and m == method]
+    return tuple(sorted(types, key=lambda t: -teff_of(t)))
+
+
+def table_type(instrument: str, method: str, sptype=None) -> TypeChoice:
+    """Which packaged table stands for a star of ``sptype`` (a type, a Teff in K, or None for
+    the G2 default): the shipped type nearest in Teff, with the note outputs show
+    (:func:`skyaware_sched.sptypes.nearest_type`)."""
+    types = shipped_types(str(instrument), str(method))
+    if not types:
+        known = ", ".join(f"{i}/{m}" for i, m in available_tables()) or "none"
+        raise InputError(f"no packaged error table for instrument '{instrument}' and method "
+                         f"'{method}' (available: {known})", field="instrument/method")
+    return nearest_type(DEFAULT_SPTYPE if sptype is None else sptype, types)
+
+
+def load_table(instrument: str, method: str, *, sptype=None, path=None) -> ErrorTable:
+    """The packaged table for ``instrument``, correction ``method`` and the star's
+    ``sptype`` (cached), or a file. ``sptype`` None is the G2 star; another type (or a Teff
+    in K) gets the packaged type nearest in Teff (:func:`table_type` says which and why;
+    the table's :attr:`ErrorTable.sptype` is the type it was computed for).
 
     Raises :class:`~skyaware_sched.tables.format.TableError` (an InputError) for a corrupt,
     edited or schema-mismatched file.
@@ -473,4 +524,5 @@ def load_table(instrument: str, method: str, *, path=None) -> ErrorTable:
             raise TableError(f"table holds {table.instrument}/{table.method}, not "
                              f"{instrument}/{method}", file=path)
         return table
-    return _load_packaged(str(instrument), str(method))
+    choice = table_type(instrument, method, sptype)
+    return _load_packaged(str(instrument), str(method), choice.used)
