@@ -389,10 +389,12 @@ def _simulate_chunk(task: dict) -> dict:
                                                              sptype=task.get("sptype")))
     V, S, D = (np.asarray(task[k], dtype=np.float64) for k in ("vmag", "sky_sb", "dv_kms"))
     seed = chunk_seed(task["seed"], task["i_chunk"])
+    # the G2 star is the untyped simulator's (no sptype argument), another type is named
+    typed = {"sptype": task["sptype"]} if task.get("sptype") else {}
     for method in task["methods"]:
         call = lambda v, s, d: simulate.simulate_grid(  # noqa: E731
             task["instrument"], method, v, s, d, engine=task["engine"],
-            realizations=task["realizations"], seed=seed, sptype=task.get("sptype"))
+            realizations=task["realizations"], seed=seed, **typed)
         try:
             grid = call(V, S, D)
             res = {k: np.asarray(getattr(grid, k), dtype=np.float64) for k in _GRID_KEYS}
