@@ -51,7 +51,8 @@ from .times import parse_time
 
 __all__ = ["NightPlan", "plan_night", "write_outputs", "summary_text", "exposure_table",
            "target_reasons", "moon_rule_observable", "wins_text", "ASTROPLAN_MOON_SEPARATION_DEG",
-           "MOON_RULE_SEPARATION_DEG", "ASTROPLAN_MAX_TARGETS", "NEEDS_SKY_REASON"]
+           "MOON_RULE_SEPARATION_DEG", "ASTROPLAN_MAX_TARGETS", "NEEDS_SKY_REASON",
+           "solver_limits", "DETERMINISTIC_UNITS_PER_S", "WALL_SAFETY_FACTOR"]
 
 #: the usual Moon-distance rule of the conventional baselines (Moon rule, astroplan), deg
 MOON_RULE_SEPARATION_DEG = 30.0
@@ -63,6 +64,15 @@ REASON_ALREADY_OBSERVED = "already observed tonight"
 #: a target observable only where clouds scatter moonlight or twilight (docs/forecast.md)
 NEEDS_SKY_REASON = ("needs a measured sky whenever it is up (clouds under the Moon or "
                     "twilight; give the sky brightness, --sky)")
+#: the default CP-SAT limit: ``time_limit_s`` x this, in deterministic work units. Measured
+#: on the demo night (33 visits, 1-min slots, 2 workers): 7.6 units took 15 CPU-s (~6 s of
+#: an idle 2-core machine) and 39 s at load 8-10; 30 units did not fit 120 s at load 6.5.
+#: A quarter keeps a run near ``time_limit_s`` idle and well inside the safety net loaded.
+DETERMINISTIC_UNITS_PER_S = 0.25
+#: the wall-clock safety net of the default deterministic limit, x ``time_limit_s``: loose,
+#: so that load does not reach it (at load 13 on 2 cores one unit took more than 16 s); it
+#: only guards against a search whose work is not counted
+WALL_SAFETY_FACTOR = 20.0
 #: short names of the correction methods in the printed queue
 METHOD_ABBREV = {"none": "none", "ccf_subtraction": "ccf", "model_subtraction": "model",
                  "broadband": "bund"}
@@ -100,22 +110,37 @@ class NightPlan:
             "unscheduled": self.result.unscheduled[["target", "reason"]].to_dict(
                 orient="records"),
             "solver": {"status": solver.status, "objective": solver.objective,
-                       "bound": solver.bound, "gap": solver.gap, "wall_s": solver.wall_s,
-                       "science": solver.science, "science_bound": solver.science_bound},
-            "baselines": {name: _baseline_summary(res) for name, res in self.baselines.items()},
-            "forecast_s": self.forecast_s,
+                       "bound": solver.bound, "gap": solver.gap,
+                       "science": solver.science, "science_bound": solver.science_bound,
+                       "limit": solver.details.get("limit", {})},
+            "baselines": {name: _without_wall_time(_baseline_summary(res))
+                          for name, res in self.baselines.items()},
             "notes": list(self.notes),
         }
         out["solver"].update({k: solver.details[k] for k in PHASE_KEYS if k in solver.details})
-        out["baselines"]["cpsat"] = _baseline_summary(self.result)
+        out["baselines"]["cpsat"] = _without_wall_time(_baseline_summary(self.result))
         if self.moon_rule is not None:
-            out["baselines"]["moon_rule"] = _baseline_summary(self.moon_rule)
+            out["baselines"]["moon_rule"] = _without_wall_time(_baseline_summary(self.moon_rule))
             out["moon_rule"] = {"separation_deg": MOON_RULE_SEPARATION_DEG, **self.wins}
         return out
 
+    def timings(self) -> dict:
+        """The content of ``timings.json``: the wall-clock times of the run, kept out of
+        ``queue.json`` and ``queue.csv`` so that a seed reproduces those byte for byte."""
+        solver = self.result.solver
+        runs = {**self.baselines, "cpsat": self.result}
+        if self.moon_rule is not None:
+            runs["moon_rule"] = self.moon_rule
+        return {"forecast_s": self.forecast_s,
+                "solver": {"wall_s": solver.wall_s, "solve_s": solver.solve_s,
+                           **{k: solver.details[k] for k in PHASE_TIMES if k in solver.details}},
+                "baselines": {name: {"wall_s": res.solver.wall_s} for name, res in runs.items()}}
 
-#: the solver's phase timings copied into queue.json (docs/queue.md, "Phases")
-PHASE_KEYS = ("phase1_s", "phase2_s", "bound_s", "bound_status", "tie_break_status")
+
+#: the solver's phase outcomes copied into queue.json, and their wall times into
+#: timings.json (docs/queue.md, "Phases")
+PHASE_KEYS = ("bound_status", "tie_break_status")
+PHASE_TIMES = ("phase1_s", "phase2_s", "bound_s")
 
 
 def _baseline_summary(res) -> dict:
@@ -128,6 +153,47 @@ def _baseline_summary(res) -> dict:
             "night_fraction_used": m.get("night_fraction_used", 0.0),
             "wall_s": res.solver.wall_s,
             "violations": _count(res.solver.details.get("violations", 0))}
+
+
+def _without_wall_time(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k != "wall_s"}
+
+
+def solver_limits(time_limit_s: float, deterministic_time: float | None = None,
+                  wall_clock: bool = False) -> tuple[float | None, float]:
+    """(deterministic limit or None, wall-clock limit in s) for CP-SAT.
+
+    By default CP-SAT stops after :data:`DETERMINISTIC_UNITS_PER_S` x ``time_limit_s`` of
+    its deterministic work units (independent of the machine's load), so a seed reproduces
+    the queue, with a wall-clock safety net of :data:`WALL_SAFETY_FACTOR` x ``time_limit_s``;
+    ``wall_clock``: a wall-clock limit (not reproducible). An explicit ``deterministic_time``
+    keeps ``time_limit_s`` as the wall-clock limit.
+    """
+    if deterministic_time is not None:
+        return float(deterministic_time), float(time_limit_s)
+    if wall_clock:
+        return None, float(time_limit_s)
+    return (DETERMINISTIC_UNITS_PER_S * float(time_limit_s),
+            WALL_SAFETY_FACTOR * float(time_limit_s))
+
+
+def _limit_note(solver, deterministic: float | None, wall_s: float) -> tuple[dict, str]:
+    """The limit CP-SAT ran under (for queue.json) and a note when the run may not be
+    reproducible: a wall-clock limit, or the safety net cutting in before the work limit."""
+    work = float(solver.details.get("deterministic_work", np.nan))
+    limit = {"deterministic": deterministic, "wall_clock_s": wall_s,
+             "deterministic_used": work if deterministic is not None else None}
+    if deterministic is None:
+        return limit, ("CP-SAT stopped by a wall-clock limit: the same seed can give another "
+                       "queue under another load (the default deterministic limit reproduces "
+                       "it)")
+    if solver.status in ("FEASIBLE", "OPTIMAL") and work < 0.99 * deterministic \
+            and solver.wall_s >= 0.99 * wall_s:
+        return limit, (f"CP-SAT stopped by the wall-clock safety net ({wall_s:g} s) after "
+                       f"{work:.3g} of {deterministic:g} deterministic units: this queue may "
+                       "not be reproduced by its seed (with --deterministic-time N, "
+                       "--time-limit is the wall-clock limit alone: give it more)")
+    return limit, ""
 
 
 def _count(value) -> int:
@@ -178,7 +244,8 @@ def exposure_table(plan: NightPlan, result) -> pd.DataFrame:
 def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                method: str | None = None, budget=10 * u.cm / u.s, time_limit_s: float = 30.0,
                seed: int = 0, num_workers: int = 2, deterministic_time: float | None = None,
-               step=1 * u.min, slews: bool = False, acquisition_s: float | None = None,
+               wall_clock: bool = False, step=1 * u.min, slews: bool = False,
+               acquisition_s: float | None = None,
                baselines=("greedy",), conditions: Conditions | None = None,
                limits: ObservingLimits | None = None, now=None, observed=None,
                exposures_per_visit=None, table=None, moon_rule: bool = True) -> NightPlan:
@@ -194,8 +261,10 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
         exposure and says why), else its only one
     table : an ErrorTable, or for ``auto`` a {method: ErrorTable} dict
     budget : Quantity (velocity); per-exposure contamination budget (hard constraint)
-    time_limit_s, seed, num_workers, deterministic_time : CP-SAT controls (a deterministic
-        time limit makes the result reproducible for a fixed seed and worker count)
+    time_limit_s, seed, num_workers, deterministic_time, wall_clock : CP-SAT controls
+        (:func:`solver_limits`): by default ``time_limit_s`` is a deterministic limit, so a
+        seed and worker count reproduce the queue whatever the load; ``wall_clock=True``
+        makes it a wall-clock limit (not reproducible)
     step : slot resolution (1 minute by default)
     slews : sequence-dependent slews (the instrument's ``[slew]`` table,
         ``Overheads.from_instrument``) instead of a fixed ``acquisition_s`` per visit
@@ -281,15 +350,22 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
         coords=active.coords, location=site.location,
         budget=Budget(per_exposure_ms=budget_ms), overheads=overheads)
 
-    solve = dict(time_limit_s=time_limit_s, num_workers=num_workers, seed=seed,
-                 deterministic_time=deterministic_time)
+    deterministic, wall_s = solver_limits(time_limit_s, deterministic_time, wall_clock)
+    solve = dict(time_limit_s=wall_s, num_workers=num_workers, seed=seed,
+                 deterministic_time=deterministic)
     result = solve_cpsat(problem, **solve)
+    result.solver.details["limit"], note = _limit_note(result.solver, deterministic, wall_s)
+    if note:
+        notes.append(note)
     rule, gained = None, {}
     if moon_rule:
         rule_obs = moon_rule_observable(fc, problem.exposure_slots, MOON_RULE_SEPARATION_DEG)
         rule = rescored(problem, solve_cpsat(rule_problem(problem, rule_obs), **solve))
         rule.solver.method = "moon-rule cp-sat"
         gained = wins(result, rule, rule_obs)
+        rule_note = _limit_note(rule.solver, deterministic, wall_s)[1]
+        if rule_note:
+            notes.append(f"Moon-rule baseline: {rule_note}")
     done = {}
     if "greedy" in baselines:
         done["greedy"] = solve_greedy(problem)
@@ -483,14 +559,18 @@ def _fmt(value, width, prec):
 
 
 def write_outputs(plan: NightPlan, out_dir) -> dict:
-    """Write ``queue.csv``, ``queue.json`` and ``night.png`` into ``out_dir`` atomically."""
+    """Write ``queue.csv``, ``queue.json`` (the same bytes for the same inputs and seed),
+    ``timings.json`` (the run's wall-clock times) and ``night.png`` into ``out_dir``
+    atomically."""
     out_dir = Path(out_dir)
     ex = exposure_table(plan, plan.result)
     with atomic_output_dir(out_dir) as tmp:
         write_csv(ex, tmp / "queue.csv")
         (tmp / "queue.json").write_text(dumps(plan.to_json_dict()))
+        (tmp / "timings.json").write_text(dumps(plan.timings()))
         plot_night(plan.forecast, ex, tmp / "night.png", night=plan.night,
                    title=f"{plan.instrument} at {plan.site_id}, night of {plan.night} (local "
                          f"date at dusk): method {plan.method}, budget "
                          f"{plan.budget_ms * 100:.0f} cm/s")
-    return {name: out_dir / name for name in ("queue.csv", "queue.json", "night.png")}
+    return {name: out_dir / name for name in ("queue.csv", "queue.json", "timings.json",
+                                              "night.png")}

@@ -14,7 +14,7 @@ def test_demo_runs_offline(no_network, tmp_path, capsys):
     assert "CP-SAT" in text and "astroplan" in text and "greedy" in text
     assert "Moon rule" in text and "over the budget by the forecast" in text
     assert str(out / "queue.json") in text
-    for name in ("queue.csv", "queue.json", "night.png"):
+    for name in ("queue.csv", "queue.json", "timings.json", "night.png"):
         assert (out / name).stat().st_size > 0
     doc = json.loads((out / "queue.json").read_text())
     assert doc["exposures"], "the demo night schedules nothing"
@@ -23,4 +23,6 @@ def test_demo_runs_offline(no_network, tmp_path, capsys):
     assert doc["solver"]["status"] in ("OPTIMAL", "FEASIBLE")
     assert {"exposures_gained", "science_h_gained", "rule_over_budget_exposures"} <= set(
         doc["moon_rule"])
-    assert doc["solver"]["phase1_s"] <= doc["solver"]["wall_s"]
+    timings = json.loads((out / "timings.json").read_text())  # wall times: not in queue.json
+    assert timings["solver"]["phase1_s"] <= timings["solver"]["wall_s"]
+    assert "phase1_s" not in doc["solver"] and set(timings["baselines"]) == set(doc["baselines"])

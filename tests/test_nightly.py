@@ -105,7 +105,11 @@ def test_outputs(plan, tmp_path):
     doc = json.loads(paths["queue.json"].read_text())
     assert {"exposures", "unscheduled", "solver", "baselines"} <= set(doc)
     assert REQUIRED_EXPOSURE_KEYS <= set(doc["exposures"][0])
-    assert {"status", "objective", "bound", "gap", "wall_s"} <= set(doc["solver"])
+    assert {"status", "objective", "bound", "gap", "limit"} <= set(doc["solver"])
+    assert "wall_s" not in doc["solver"] and "forecast_s" not in doc  # in timings.json
+    timings = json.loads(paths["timings.json"].read_text())
+    assert timings["solver"]["wall_s"] > 0 and timings["forecast_s"] > 0
+    assert set(timings["baselines"]) == set(doc["baselines"])
     assert paths["night.png"].stat().st_size > 10_000
     assert paths["queue.csv"].read_text().startswith("target,start_utc")
     assert "CP-SAT" in summary_text(plan)

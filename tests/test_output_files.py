@@ -136,3 +136,32 @@ def test_out_is_checked_before_any_work(tmp_path, capsys):
             err = capsys.readouterr().err.strip().splitlines()
             assert len(err) == 1 and "--out" in err[0] and ("file" in err[0]), err
     assert (tmp_path / "file").read_text() == "x"
+
+
+def test_a_seed_reproduces_the_queue_by_default(tmp_path, capsys):
+    """`queue --seed 1` twice: identical queue.csv and queue.json (issue 14: 04:37:55 vs
+    04:38:55 with a wall-clock limit), the wall times apart in timings.json."""
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        assert main(["queue", "--targets", "demo", "--night", "2027-03-20", "--seed", "1",
+                     "--time-limit", "2", "--step", "2", "--baselines", "none",
+                     "--out", str(out)]) == 0
+        runs.append(out)
+    capsys.readouterr()
+    a, b = runs
+    assert (a / "queue.csv").read_bytes() == (b / "queue.csv").read_bytes()
+    assert (a / "queue.json").read_bytes() == (b / "queue.json").read_bytes()
+    doc = json.loads((a / "queue.json").read_text())
+    limit = doc["solver"]["limit"]
+    assert limit["deterministic"] == 0.5 and limit["wall_clock_s"] == 40.0
+    # the tie-break (where the issue's two runs differed, 04:37:55 vs 04:38:55) was cut by
+    # its share of the work limit, not proven: a wall-clock limit cuts it at a load-dependent
+    # point
+    assert doc["solver"]["tie_break_status"] == "FEASIBLE"
+    assert 0 < limit["deterministic_used"] <= 1.5 * limit["deterministic"]
+    assert not any("may not be reproduced" in n for n in doc["notes"]), doc["notes"]
+    assert doc["exposures"] and "wall_s" not in json.dumps(doc)
+    timings = json.loads((a / "timings.json").read_text())
+    assert timings["solver"]["wall_s"] > 0
+    assert set(timings["baselines"]) == {"cpsat", "moon_rule"}

@@ -86,12 +86,14 @@ def _replan_inputs(inp: Inputs, targets):
 def _render_plan(inp: Inputs, plan):
     ex = exposure_table(plan, plan.result)
     info = plan.to_json_dict()
+    timings = plan.timings()
     solver = info["solver"]
     cp = info["baselines"]["cpsat"]
     st.caption(f"{plan.instrument}, method **{plan.method}**, budget "
                f"**{plan.budget_ms * 100:g} cm/s** per exposure (|bias| + sigma); "
                f"{len(plan.forecast.targets)} targets. CP-SAT {solver['status']}, "
-               f"gap {100 * (solver['gap'] or 0):.1f}% in {solver['wall_s']:.1f} s; forecast "
+               f"gap {100 * (solver['gap'] or 0):.1f}% in {timings['solver']['wall_s']:.1f} s; "
+               f"forecast "
                f"{plan.forecast_s:.1f} s.")
     c = st.columns(4)
     c[0].metric("Exposures queued", int(cp["exposures"]))
@@ -145,7 +147,7 @@ def _render_plan(inp: Inputs, plan):
                      "over budget": b["over_budget_exposures"],
                      "science h": round(b["science_h"], 2),
                      "night used %": round(100 * b["night_fraction_used"], 1),
-                     "wall s": round(b["wall_s"], 2)})
+                     "wall s": round(timings["baselines"][name]["wall_s"], 2)})
     order = ["skyaware CP-SAT"]
     st.dataframe(pd.DataFrame(rows).sort_values(
         "scheduler", key=lambda s: s.map(lambda x: 0 if x in order else 1)),

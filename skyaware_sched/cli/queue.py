@@ -26,11 +26,20 @@ def register(sub):
                         "one: per exposure the one that keeps the contamination under budget "
                         "with the least random error), none, ccf_subtraction, "
                         "model_subtraction, broadband")
-    p.add_argument("--time-limit", type=float, default=30.0, help="CP-SAT time limit, s")
+    p.add_argument("--time-limit", type=float, default=30.0,
+                   help="CP-SAT's limit, s (default 30), counted in its deterministic "
+                        "work units (a quarter of a unit per s: about this long on an idle "
+                        "2-core machine), so the same --seed and --workers give the same "
+                        "queue.csv and queue.json under any load; a wall-clock safety net "
+                        "stops it at 20x this (a note then says it may not reproduce)")
+    p.add_argument("--wall-clock", action="store_true",
+                   help="make --time-limit a wall-clock limit in s instead: NOT reproducible "
+                        "(the queue depends on the machine's load)")
     p.add_argument("--seed", type=int, default=0, help="CP-SAT random seed")
     p.add_argument("--workers", type=int, default=2, help="CP-SAT workers")
     p.add_argument("--deterministic-time", type=float, default=None,
-                   help="CP-SAT deterministic time limit (reproducible runs)")
+                   help="an explicit deterministic limit; --time-limit is then the "
+                        "wall-clock limit alone")
     p.add_argument("--step", type=float, default=1.0, help="slot resolution, minutes")
     p.add_argument("--slews", action="store_true",
                    help="sequence-dependent slews instead of a fixed overhead per visit")
@@ -123,7 +132,8 @@ def run(args):
     plan = plan_night(targets, args.night, site=args.site, instrument=args.instrument,
                       method=args.method, budget=args.budget * u.m / u.s,
                       time_limit_s=args.time_limit, seed=args.seed, num_workers=args.workers,
-                      deterministic_time=args.deterministic_time, step=args.step * u.min,
+                      deterministic_time=args.deterministic_time,
+                      wall_clock=args.wall_clock, step=args.step * u.min,
                       slews=args.slews, acquisition_s=args.acquisition,
                       baselines=baselines,
                       conditions=conditions, now=args.now,
