@@ -7,11 +7,14 @@ brightness (FACTS 2).
 """
 from __future__ import annotations
 
+import json
+import warnings
+
 import numpy as np
 import pytest
 
 from skyaware_sched.simulate import simulate_grid
-from skyaware_sched.tables import ErrorTable
+from skyaware_sched.tables import ErrorTable, load_table
 from skyaware_sched.tables.build import BuildConfig, build_table, build_tables, chunk_seed
 from skyaware_sched.tables.format import read_table_file
 
@@ -122,6 +125,12 @@ def test_rebuild_is_bit_identical_and_dask_equals_local(tmp_path):
     name = a[0]["file"]
     assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
     assert a[0]["checksum"] == b[0]["checksum"]
+    index = json.loads((tmp_path / "a" / "index.json").read_text())  # build writes the index
+    assert [(e["file"], e["checksum"]) for e in index["tables"]] == [(name, a[0]["checksum"])]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # indexed: loads without the no-index note
+        loaded = load_table(INSTRUMENT, "none", path=tmp_path / "a" / name)
+    assert loaded.metadata["checksum"] == a[0]["checksum"]
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                       dashboard_address=None) as cluster:
         d = build_tables(cfg, tmp_path / "d", instruments=[INSTRUMENT], methods=["none"],

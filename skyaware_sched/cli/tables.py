@@ -33,6 +33,10 @@ def register(sub):
     lst = tsub.add_parser("list", help="list the packaged tables")
     lst.add_argument("--json", action="store_true")
     lst.set_defaults(func=run_list)
+    ix = tsub.add_parser("index", help="write index.json for a directory of your own tables "
+                         "(each file's checksum: tables are then checked against it on load)")
+    ix.add_argument("dir", metavar="DIR", help="the directory of .npz tables")
+    ix.set_defaults(func=run_index)
     s = tsub.add_parser("show", help="summary and worst-case grid of one table")
     s.add_argument("--instrument", default="neid-hr", metavar="NAME")
     s.add_argument("--method", default="none")
@@ -58,7 +62,7 @@ def run_build(args):
     if args.out:
         out = Path(args.out)
     else:
-        from ..tables.lookup import PACKAGE_DATA
+        from ..tables.index import PACKAGE_DATA
         out = Path(str(resources.files(PACKAGE_DATA)))
     t0 = time.perf_counter()
     done = build_tables(config, out, instruments=args.instrument, methods=args.method,
@@ -82,6 +86,21 @@ def check_table_dir(out: Path) -> None:
         if not os.access(parent, os.W_OK):
             raise InputError(f"{parent} is not writable", file=out, field="--out")
         return
+
+
+def run_index(args):
+    # imported on use, not at module level: register() stays cheap (--help)
+    from ..tables.build import write_index
+
+    out = Path(args.dir)
+    if not out.is_dir():
+        raise InputError("not a directory of tables", file=out, field="DIR")
+    entries = write_index(out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
+    if not entries:
+        raise InputError("no readable table (*__*.npz) in the directory", file=out,
+                         field="DIR")
+    print(f"wrote {out / 'index.json'}: {len(entries)} table(s)")
+    return 0
 
 
 def run_list(args):

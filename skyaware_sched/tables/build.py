@@ -27,6 +27,7 @@ from ..simulate.conditions import condition_offsets
 from .format import FLOOR_ARRAY, KIND, SCHEMA_VERSION, TableError, canonical_json, \
     read_table_file, write_table_file
 from ..sptypes import DEFAULT_SPTYPE, parse_sptype, teff_of
+from .index import INDEX_NAME
 from .lookup import table_filename
 
 #: Laws of the stored fields (interfaces.md "Simulator grid API", simulate/engines.py):
@@ -541,5 +542,7 @@ def write_index(out_dir, log=print) -> list[dict]:
         entries.append({"instrument": meta["instrument"], "method": meta["method"],
                         "sptype": sptype, "file": path.name, "checksum": meta["checksum"]})
     entries.sort(key=lambda e: (e["instrument"], e["method"], -teff_of(e["sptype"])))
-    (out_dir / "index.json").write_text(canonical_json({"tables": entries}).decode() + "\n")
+    tmp = out_dir / f".{INDEX_NAME}.tmp"  # then one rename: a reader never sees half of it
+    tmp.write_text(canonical_json({"tables": entries}).decode() + "\n")
+    tmp.replace(out_dir / INDEX_NAME)
     return entries

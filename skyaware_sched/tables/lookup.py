@@ -53,6 +53,7 @@ import enum
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
@@ -60,6 +61,7 @@ from ..errors import InputError
 from ..sptypes import DEFAULT_SPTYPE, TypeChoice, nearest_type, parse_sptype, teff_of
 from .conditions import StarConditions
 from .format import AXES, FLOOR_ARRAY, TableError, read_table_bytes, read_table_file
+from .index import INDEX_NAME, PACKAGE_DATA, check_listed, directory_index, packaged_index
 
 _LOG2_10_04 = np.float32(0.4 * np.log2(10.0))  # 10**(-0.4 m) = 2**(-_LOG2_10_04 m)
 CHUNK = 1 << 15
@@ -68,7 +70,6 @@ CHUNK = 1 << 15
 _LOG_POWER = {"linear": 0, "log_vmag_sky": 1, "sqrt_dv_log_vmag_sky": 2}
 #: sky_sb - V (mag) below which results are flagged UNSAFE: the sky outshines the star
 UNSAFE_BELOW_CONTRAST_MAG = 0.0
-PACKAGE_DATA = "skyaware_sched.error_tables"
 
 
 class LookupFlag(enum.IntFlag):
@@ -234,7 +235,14 @@ class ErrorTable:
     # -- construction ---------------------------------------------------------------------
     @classmethod
     def from_file(cls, path) -> "ErrorTable":
+        """A table file of the user's, checked against its directory's ``index.json`` where
+        there is one (:mod:`.index`; without one it loads, with a note)."""
+        path = Path(path)
         arrays, metadata = read_table_file(path)
+        entries = directory_index(path.parent)
+        if entries is not None:
+            check_listed(path.name, metadata["checksum"], entries,
+                         index=path.parent / INDEX_NAME, file=path)
         return cls(arrays, metadata, source=str(path))
 
     def _prepare_kernel(self):
@@ -467,6 +475,8 @@ def _load_packaged(instrument: str, method: str, sptype: str = DEFAULT_SPTYPE) -
         raise InputError(f"no packaged error table for instrument '{instrument}' and method "
                          f"'{method}' (available: {known})", field="instrument/method")
     arrays, metadata = read_table_bytes(res.read_bytes(), file=f"{PACKAGE_DATA}/{name}")
+    check_listed(name, metadata["checksum"], packaged_index(),
+                 index=f"{PACKAGE_DATA}/{INDEX_NAME}", file=f"{PACKAGE_DATA}/{name}")
     table = ErrorTable(arrays, metadata, source=f"{PACKAGE_DATA}/{name}")
     if metadata["instrument"] != instrument or metadata["method"] != method \
             or table.sptype != sptype:
