@@ -97,10 +97,11 @@ def test_typed_table_follows_the_unequal_width_law(k6_build):
 
 # -- the packaged tables: nearest type, stated ------------------------------------------------
 
-def test_shipped_types_include_g2_and_neid_kpf_harps_ship_k2_k6_m2():
-    from skyaware_sched.instruments import load_instrument
+def test_every_instrument_ships_g2_k2_k6_m2_for_every_method():
+    from skyaware_sched.instruments import instrument_ids, load_instrument
 
-    for inst in ("neid-hr", "neid-he", "kpf", "harps"):
+    assert len(instrument_ids()) == 7
+    for inst in instrument_ids():
         for method in load_instrument(inst).supported_methods:
             assert shipped_types(inst, method) == ("G2", "K2", "K6", "M2")
     assert shipped_types("nowhere", "none") == ()
