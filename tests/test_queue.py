@@ -215,6 +215,35 @@ def test_determinism_fixed_seed_workers_deterministic_time():
     assert check_result(runs[0]) == []
 
 
+def test_a_work_limit_leaves_the_wall_clock_to_the_whole_solve(monkeypatch):
+    """With a deterministic limit the phases share out work units only: each CP-SAT call's
+    wall-clock limit is what is left of the whole safety net, never a phase's share of it
+    (a share, 8 s of a 40 s net for the tie-break, cut phases on a loaded machine at a
+    load-dependent point while the net itself had not run out: the seed then did not
+    reproduce the queue and no note said so)."""
+    import skyaware_sched.queue.compact as compact
+
+    calls = []
+    real = compact.set_params
+
+    def recording(solver, **kw):
+        calls.append((kw["time_limit_s"], kw["deterministic_time"]))
+        return real(solver, **kw)
+
+    monkeypatch.setattr(compact, "set_params", recording)
+    for slews in (False, True):
+        calls.clear()
+        problem = random_night(n=30, seed=3, slews=slews)
+        result = solve_cpsat(problem, time_limit_s=40.0, deterministic_time=1.0,
+                             tie_break_share=0.2)
+        assert len(calls) >= 2 and check_result(result) == []
+        t = result.solver.wall_s
+        for wall, det in calls:
+            assert 40.0 - t - 0.5 <= wall <= 40.0   # the net's remainder, not 0.2 x 40 s
+            assert 0 < det <= 1.0
+        assert calls[-1][1] <= 0.2 + 1e-9             # the tie-break's share, in work units
+
+
 def _tiny(observable, contamination, priority=(1.0,), **kw):
     observable = np.asarray(observable, dtype=bool)
     n = observable.shape[0]

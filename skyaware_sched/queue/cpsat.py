@@ -50,9 +50,14 @@ class _Clock:
 
     def until(self, fraction: float, cap: float | None = None):
         """(wall s, det units) left until ``fraction`` of the limit has gone; ``cap`` (a
-        fraction of the limit) caps the slice."""
+        fraction of the limit) caps the slice. With a deterministic limit the phases share
+        out the work units alone: the wall-clock limit is then a safety net for the whole
+        solve (whatever is left of it), never a phase's share, or a loaded machine would cut a
+        phase at a load-dependent point without the net having run out."""
         wall = det = None
-        if self.limit_s is not None:
+        if self.limit_s is not None and self.det is not None:
+            wall = max(self.limit_s - self.elapsed(), 0.05)
+        elif self.limit_s is not None:
             wall = max(fraction * self.limit_s - self.elapsed(), 0.05)
             if cap is not None:
                 wall = min(wall, cap * self.limit_s)
