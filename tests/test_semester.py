@@ -195,6 +195,42 @@ def test_cli(tmp_path, capsys):
     assert "error" in capsys.readouterr().err
 
 
+def test_a_seed_reproduces_the_plan(tmp_path, capsys):
+    """`semester --seed 3` twice: the plan, completion, program.json and report.md compare
+    equal byte for byte; the wall times are in timings.json only."""
+    req = write_requests(tmp_path / "req.csv", n=6, seed=4)
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        assert main(["semester", "--site", "kpno", "--instrument", "neid-hr",
+                     "--targets", str(req), "--start", START, "--end", "2027-03-04",
+                     "--out", str(out), "--time-limit", "2", "--seed", "3",
+                     "--weather-runs", "5", "--workers", "1"]) == 0
+        runs.append(out)
+    capsys.readouterr()
+    a, b = runs
+    for name in ("semester_plan.csv", "completion.csv", "program.json", "report.md"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    prog = json.loads((a / "program.json").read_text())
+    assert prog["visits_planned"] > 0 and prog["seed"] == 3
+    wall_keys = {"elapsed_s", "lp_s", "wall_s", "timings_s"}
+    assert not _all_keys(prog) & wall_keys, sorted(_all_keys(prog))
+    assert "elapsed" not in (a / "report.md").read_text()
+    timings = json.loads((a / "timings.json").read_text())
+    assert timings["stages_s"]["total"] > 0 and timings["solver"]["wall_s"] > 0
+    assert [st["step"] for st in timings["solver"]["steps"]] == \
+        [st["step"] for st in prog["solver"]["steps"]]
+
+
+def _all_keys(doc):
+    """Every key of a nested JSON document."""
+    if isinstance(doc, dict):
+        return set(doc) | set().union(*(_all_keys(v) for v in doc.values()))
+    if isinstance(doc, list):
+        return set().union(*(_all_keys(v) for v in doc)) if doc else set()
+    return set()
+
+
 def test_auto_corrects_where_uncorrected_is_over_budget(tmp_path):
     """Faint stars 20-50 deg from the full Moon (2027-03-20..22 at Kitt Peak): uncorrected
     most are over 10 cm/s; ``auto`` (the default) plans more visits, each under budget

@@ -10,8 +10,11 @@ Written through :mod:`skyaware_sched.outputs` (atomically, CSV without rounding)
   check), priority;
 - ``completion.csv``: one row a target (:mod:`.summary`);
 - ``program.json``: the program figures, the solver's steps, bound and gap, the weather
-  model and its sources, notes, timings;
-- ``report.md`` with ``calendar.png`` and ``completion.png``.
+  model and its sources, notes;
+- ``report.md`` with ``calendar.png`` and ``completion.png``;
+- ``timings.json``: the wall times (each stage's, the solver's step by step). They are the
+  only figures a seed does not reproduce, so they live apart: with the same inputs and
+  seed the other files compare equal (byte for byte for the CSV, JSON and Markdown).
 """
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ from .result import SemesterPlan
 __all__ = ["write_outputs", "plan_frame", "OUTPUT_FILES"]
 
 OUTPUT_FILES = ("semester_plan.csv", "completion.csv", "program.json", "report.md",
-                "calendar.png", "completion.png")
+                "calendar.png", "completion.png", "timings.json")
 PLAN_COLUMNS = ["target", "night", "visit", "start_utc", "exposure_start_utc", "end_utc",
                 "window_start_utc", "window_end_utc", "n_exp", "exptime_s", "method",
                 "contamination_ms", "priority"]
@@ -65,6 +68,7 @@ def write_outputs(result: SemesterPlan, out_dir) -> dict:
         plot_calendar(result, tmp / "calendar.png")
         plot_completion(result, tmp / "completion.png")
         (tmp / "report.md").write_text(report_text(result))
+        (tmp / "timings.json").write_text(dumps(result.timings_doc()) + "\n")
     return {name: out_dir / name for name in OUTPUT_FILES}
 
 
@@ -96,12 +100,11 @@ def report_text(result: SemesterPlan) -> str:
              + (f", persistence {result.weather['persistence']:g}; clear fractions: "
                 f"{result.weather['source']}" if result.weather['runs'] else "") + ".", ""]
     lines += [f"- Note: {markdown_text(n)}" for n in result.notes]
-    lines += ["", "## Solver", "", "| step | elapsed s | objective | visits | bound |",
-              "|---|---|---|---|---|"]
+    lines += ["", "## Solver", "", "(wall times in `timings.json`)", "",
+              "| step | objective | visits | bound |", "|---|---|---|---|"]
     for st in s.steps:
-        lines.append(f"| {st['step']} | {st['elapsed_s']:.1f} | {st.get('objective', '')} | "
-                     f"{st.get('visits', '')} | {st.get('bound', st.get('priority_bound', ''))}"
-                     " |")
+        lines.append(f"| {st['step']} | {st.get('objective', '')} | {st.get('visits', '')} | "
+                     f"{st.get('bound', st.get('priority_bound', ''))} |")
     lines += ["", "## Calendar", "", "![calendar](calendar.png)", "", "## Completion", "",
               "![completion](completion.png)", "",
               markdown_table(result.completion[["target", "priority", "requested", "planned",

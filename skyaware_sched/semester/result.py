@@ -80,5 +80,9 @@ class SemesterPlan:
                                   .value_counts().items()},
             "solver": self.solver.as_dict(), "greedy": self.greedy,
             "weather": self.weather, "seed": self.seed, "notes": list(self.notes),
-            "timings_s": dict(self.timings),
         }
+
+    def timings_doc(self) -> dict:
+        """The run's wall times (s), apart from :meth:`program` (which a seed reproduces):
+        each stage's and the solver's, step by step."""
+        return {"stages_s": dict(self.timings), "solver": self.solver.timings()}

@@ -42,6 +42,10 @@ __all__ = ["SolveReport", "solve_semester", "plan_value", "GLOBAL_MODEL_MAX_VISI
 GLOBAL_MODEL_MAX_VISITS = 6000
 
 
+#: keys of a solver step that are wall-clock measurements (they go to timings.json)
+WALL_TIME_KEYS = ("elapsed_s", "lp_s", "wall_s")
+
+
 @dataclass
 class SolveReport:
     """What the solver did: ``status`` (OPTIMAL, GAP_LIMIT: within the gap limit,
@@ -57,9 +61,17 @@ class SolveReport:
     model: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
+        """Everything but the wall times (those are :meth:`timings`): a seed reproduces it."""
+        steps = [{k: v for k, v in st.items() if k not in WALL_TIME_KEYS} for st in self.steps]
         return {"status": self.status, "objective": self.objective, "bound": self.bound,
-                "gap": self.gap, "wall_s": self.wall_s, "steps": self.steps,
-                "model": self.model}
+                "gap": self.gap, "steps": steps, "model": self.model}
+
+    def timings(self) -> dict:
+        """The wall times (s): the whole solve's and each step's."""
+        return {"wall_s": self.wall_s,
+                "steps": [{"step": st["step"],
+                           **{k: st[k] for k in WALL_TIME_KEYS if k in st}}
+                          for st in self.steps]}
 
 
 def plan_value(problem: SemesterProblem, plan: dict) -> float:
