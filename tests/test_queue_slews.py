@@ -141,3 +141,37 @@ def test_slew_models_come_from_the_instrument_files():
 
     with pytest.raises(InputError):
         Overheads.from_instrument("espresso")  # no [slew] table: said, not guessed
+
+
+@pytest.mark.parametrize("seed, overheads", [(11, SLOW), (16, SLOW_WRAP), (20, SLOW_WRAP)])
+def test_repair_and_windows_against_brute_force(seed, overheads):
+    """The search's pieces keep every real slew: the relaxation's optimum repaired by the
+    local search, and windows re-optimised between fixed neighbours, pass the independent
+    checker and never beat the brute force; a window spanning the night is the exact model
+    and reaches the brute-force optimum."""
+    from skyaware_sched.queue import CompactModel, check_schedule, prepare
+    from skyaware_sched.queue.model import candidate_starts
+    from skyaware_sched.queue.repair import improve
+    from skyaware_sched.queue.window import window_step
+
+    problem = small_night(seed, overheads)
+    optimum = brute_force(problem)
+    prep = prepare(problem)
+    cands = [candidate_starts(prep.allowed[t], 1) for t in range(problem.n_targets)]
+    relax = CompactModel(problem, prep, cands, slews=False)
+    relax.maximise_science()
+    run = dict(time_limit_s=10.0, num_workers=2, seed=0, deterministic_time=None, log=False,
+               subsolvers=None)
+    _, _, relaxed = relax.solve(**run)
+    repaired = improve(problem, prep, relaxed, cands=cands)
+    assert check_schedule(problem, repaired) == []
+    value = sum(problem.priority[t] for t, _ in repaired)
+    assert value <= optimum + 1e-9
+    current = solve_greedy(problem).visits
+    for lo in range(0, problem.n_slots, 6):  # 1-hour windows with fixed neighbours
+        current, _ = window_step(problem, prep, cands, current, lo, lo + 12, solve_kw=run)
+        assert check_schedule(problem, current) == []
+    assert sum(problem.priority[t] for t, _ in current) <= optimum + 1e-9
+    whole, _ = window_step(problem, prep, cands, repaired, 0, problem.n_slots, solve_kw=run)
+    assert check_schedule(problem, whole) == []
+    assert sum(problem.priority[t] for t, _ in whole) == pytest.approx(optimum)

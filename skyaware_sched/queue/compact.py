@@ -33,10 +33,14 @@ from .problem import QueueProblem
 
 
 class CompactModel:
-    """The compact model of ``problem`` restricted to ``targets`` (None: all of them)."""
+    """The compact model of ``problem`` restricted to ``targets`` (None: all of them).
+
+    ``visits`` (dict target -> count) overrides the visits requested; ``fixed`` visits
+    [(target, start)] are present at that start (keys (target, -1 - i), no science): a window
+    of a schedule re-optimised between fixed neighbours (:mod:`.window`)."""
 
     def __init__(self, problem: QueueProblem, prep: Prepared, cands, *, targets=None,
-                 slews: bool = True):
+                 slews: bool = True, visits=None, fixed=()):
         self.problem, self.prep = problem, prep
         self.model = model = cp_model.CpModel()
         n_slots = problem.n_slots
@@ -59,7 +63,8 @@ class CompactModel:
             tie_table = np.zeros(n_slots + 1, dtype=np.int64)
             tie_table[useful] = np.rint(prep.tie[t, useful] * TIE_SCALE)
             acc = []
-            for v in range(int(problem.visits[t])):
+            count = int(problem.visits[t]) if visits is None else int(visits.get(t, 0))
+            for v in range(count):
                 key = (t, v)
                 sv = model.new_int_var_from_domain(domain, f"s_{t}_{v}")
                 p = model.new_bool_var(f"p_{t}_{v}")
@@ -84,6 +89,16 @@ class CompactModel:
                 self.start[key], self.pres[key] = sv, p
             if cap is not None and acc:
                 model.add(sum(acc) <= int(np.floor(cap * CONTAMINATION_SCALE)))
+        self.fixed, self.fixed_start = [], {}
+        for i, (t, s) in enumerate(fixed):
+            key, dur = (int(t), -1 - i), int(prep.visit_slots[t])
+            pre, tail = int(prep.lead_in[t]), int(prep.lead_out[t])
+            self.start[key] = model.new_constant(int(s))
+            self.pres[key] = model.new_constant(1)
+            intervals.append(model.new_fixed_size_interval_var(int(s) - pre, pre + dur + tail,
+                                                               f"f_{i}"))
+            self.fixed_start[key] = int(s)
+            self.fixed.append(key)
         if intervals:
             model.add_no_overlap(intervals)
         self.pairs = []  # (key_a, key_b, before, [(key of the later visit, zone, literal)])
@@ -99,10 +114,13 @@ class CompactModel:
         s with a visit of i ending g slots before, g below the time-local gap but not below
         what the NoOverlap intervals already keep apart."""
         prep, m = self.prep, self.problem.n_slots
-        inc = np.array(sorted(self.useful))
+        inc = np.array(sorted(set(self.useful) | {k[0] for k in self.fixed}), dtype=int)
         ok = np.zeros((inc.size, m), dtype=bool)
         for i, t in enumerate(inc):
-            ok[i, self.useful[t]] = True
+            if t in self.useful:
+                ok[i, self.useful[t]] = True
+        for k in self.fixed:
+            ok[np.searchsorted(inc, k[0]), self.fixed_start[k]] = True
         need = prep.gap_table[:, inc][:, :, inc].astype(np.int16)  # (m, i, j)
         base = prep.lead_out[inc][:, None] + prep.lead_in_repeat[inc][None, :]
         length = prep.visit_slots[inc]
@@ -122,10 +140,11 @@ class CompactModel:
         inc, need, zone = self._zones()
         col = {int(t): i for i, t in enumerate(inc)}
         bites = zone.any(axis=0)
-        for ia, ka in enumerate(self.keys):
-            for kb in self.keys[ia + 1:]:
+        every = self.keys + self.fixed
+        for ia, ka in enumerate(every):
+            for kb in every[ia + 1:]:
                 a, b = col[ka[0]], col[kb[0]]
-                if a == b or not (bites[a, b] or bites[b, a]):
+                if a == b or not (bites[a, b] or bites[b, a]) or (ka[1] < 0 and kb[1] < 0):
                     continue
                 before = model.new_bool_var(f"o_{ka[0]}_{ka[1]}_{kb[0]}_{kb[1]}")
                 both = [self.pres[ka], self.pres[kb]]
@@ -133,10 +152,16 @@ class CompactModel:
                 for (i, ki, j, kj, lit) in ((a, ka, b, kb, before), (b, kb, a, ka, ~before)):
                     ti, tj = ki[0], kj[0]
                     length = int(prep.visit_slots[ti])
-                    order = length + int(prep.lead_out[ti]) + prep.relaxed_lead(tj, kj[1])
+                    order = length + int(prep.lead_out[ti]) + prep.relaxed_lead(tj, max(kj[1], 0))
                     model.add(self.start[kj] >= self.start[ki] + order).only_enforce_if(
                         [lit] + both)
                     if not bites[i, j]:
+                        continue
+                    if kj[1] < 0:  # a fixed visit after: the gap it needs at its start
+                        sf = self.fixed_start[kj]
+                        if zone[sf, i, j]:
+                            model.add(self.start[kj] >= self.start[ki] + length
+                                      + int(need[sf, i, j])).only_enforce_if([lit] + both)
                         continue
                     here = zone[:, i, j]
                     for k in np.unique(need[here, i, j]):
@@ -189,6 +214,7 @@ class CompactModel:
             model.add_hint(self.pres[key], int(s is not None))
             value[key] = int(self.useful[key[0]][0]) if s is None else s
             model.add_hint(self.start[key], value[key])
+        chosen.update(self.fixed_start)
         for ka, kb, before, zones in self.pairs:
             a_first = (ka in chosen and (kb not in chosen or chosen[ka] < chosen[kb]))
             model.add_hint(before, int(a_first))

@@ -5,17 +5,23 @@ Phases of :func:`solve_cpsat`, all within one time limit (wall clock, or CP-SAT'
 deterministic work units for reproducible runs):
 
 1. the science (priority sum).
-   * Fixed overhead: the compact model is exact; CP-SAT maximises the science and proves it.
+   * Fixed overhead: the compact model is exact; CP-SAT maximises the science, hinted with the
+     greedy schedule improved by local search (:mod:`.repair`), and usually proves it; if not
+     within 80 % of the science time, windows of the night are re-optimised (:mod:`.window`)
+     and the model runs again from the best schedule with the time left.
    * Sequence-dependent slews: (a) the BOUND, the relaxation in which every visit only needs
      the least gap into and out of its target (model.Prepared.lead_in / lead_out); CP-SAT
      proves its optimum in seconds and that optimum bounds every valid schedule. If the
      relaxation's schedule also keeps every real slew it is optimal and we are done.
-     (b) the SEARCH, a kernel search on the exact model (time-local slews between every pair
-     of visits, :class:`.compact.CompactModel`): the first kernel is the targets of the
-     relaxation's schedule, hinted with that schedule (CP-SAT repairs its broken slews);
-     each next kernel adds the unused targets of highest priority per slot and is hinted with
-     the best valid schedule so far; every round
-     carries ``science <= bound``, so reaching the bound proves the optimum and stops.
+     (b) the REPAIR: the relaxation's schedule (and the greedy one) made valid and improved
+     by local search with the real slews (:func:`.repair.improve`).
+     (c) the SEARCH on the exact model (time-local slews between every pair of visits,
+     :class:`.compact.CompactModel`): a kernel round on the targets of the relaxation's and
+     the repaired schedules, hinted with the repaired one, for ``kernel_share`` of the time
+     left; then windows of the night re-optimised over every target (:mod:`.window`) while a
+     sweep improves; then larger kernels with whatever time is left (one on every target
+     gives the exact model's bound). Every model carries ``science <= bound``, so reaching
+     the bound proves the optimum and stops.
 2. the tie-break: keep that science, minimise the tie-break cost (lower contamination, lower
    airmass). It stops when proven or after ``tie_break_share`` of the time limit.
 
@@ -30,11 +36,18 @@ from ortools.sat.python import cp_model
 
 from .compact import CompactModel
 from .greedy import greedy_visits, shift_to_cheapest
+from .repair import improve
 from .model import Prepared, candidate_starts, gap_violations, prepare
 from .params import PRIORITY_SCALE, SUBSOLVERS, TIE_SCALE
 from .problem import QueueProblem
 from .result import QueueResult, SolverReport, build_result
 from .timeindexed import solve_time_indexed
+from .window import window_step
+
+
+_BUILD_MARGIN_S = 1.0  # wall seconds a window step needs beyond its solve (model building)
+_FIXED_MODEL_SHARE = 0.8  # fixed overhead: the exact model's first share of the science time
+_RESULT_RESERVE = 0.02  # of the limit, kept after the tie-break for the result (reasons, metrics)
 
 
 class _Clock:
@@ -79,8 +92,8 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                 num_workers: int = 2, seed: int = 0,
                 deterministic_time: float | None = None, stride: int = 1,
                 cliques: bool = True, hint: bool = True, log: bool = False,
-                formulation: str = "compact", tie_break_share: float = 0.2,
-                bound_share: float = 0.3, kernel_rounds: int = 1,
+                formulation: str = "compact", tie_break_share: float = 0.1,
+                bound_share: float = 0.3, kernel_rounds: int = 1, kernel_share: float = 0.5,
                 subsolvers: tuple | None = SUBSOLVERS) -> QueueResult:
     """Optimise the night with CP-SAT (see the module docstring).
 
@@ -96,9 +109,12 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     cliques : time-indexed only: add the redundant interval-clique cuts.
     tie_break_share : the most of the time limit phase 2 (the tie-break) may take.
     bound_share : slews: the most of the time limit the relaxation (the bound) may take.
-    kernel_rounds : slews: the kernel search's planned rounds (each an equal share of the
-        search time left; a round that ends early, proven on its kernel, leaves its time to
-        more rounds).
+    kernel_rounds : slews: the kernel search's rounds (each an equal share of the kernel
+        search's time left; a round that ends early, proven on its kernel, leaves its time to
+        the next).
+    kernel_share : slews: the kernel search's share of the search time (after the bound and
+        the repair); the window search (:mod:`.window`) has the rest, and whatever the
+        kernel rounds leave.
     subsolvers : CP-SAT full-problem subsolvers for phase 1 (:data:`.params.SUBSOLVERS`);
         ``None`` = CP-SAT's own default portfolio (always used for phase 2).
     """
@@ -123,20 +139,41 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     if problem.overheads.sequence_dependent:
         visits, objective, bound, status, final, phase = _science_with_slews(
             problem, prep, cands, greedy, clock, run, details, science_end=science_end,
-            bound_share=bound_share, kernel_rounds=kernel_rounds, subsolvers=subsolvers,
+            bound_share=bound_share, kernel_rounds=kernel_rounds, kernel_share=kernel_share,
+            subsolvers=subsolvers,
             hint=hint)
     else:
         final = CompactModel(problem, prep, cands)
         final.maximise_science()
-        if hint:
+        if hint:  # the greedy schedule improved by local search (repair.improve)
+            greedy = max((greedy, improve(problem, prep, greedy, cands=cands)),
+                         key=lambda v: _science(problem, prep, v))
             final.hint(greedy)
-        wall, det = clock.until(science_end)
+        # the exact model for most of the time; unproven, windows, then the model again
+        until = science_end - (1.0 - _FIXED_MODEL_SHARE) * max(science_end - _fraction(clock), 0)
+        wall, det = clock.until(until)
         solver, code, visits = final.solve(time_limit_s=wall, deterministic_time=det,
                                            subsolvers=subsolvers, **run)
         clock.charge(solver)
         status = solver.status_name(code)
         objective, bound = _objective_and_bound(solver, visits)
-        phase = {"phase1_s": clock.elapsed()}
+        windows = []
+        if visits is not None and code != cp_model.OPTIMAL:
+            visits, proven = _window_search(problem, prep, cands, visits, bound, clock, run,
+                                            windows, science_end=science_end)
+            if not proven and clock.left(science_end):  # time left: prove from the best
+                final.hint(visits)
+                wall, det = clock.until(science_end)
+                solver, code, found = final.solve(time_limit_s=wall, deterministic_time=det,
+                                                  subsolvers=subsolvers, **run)
+                clock.charge(solver)
+                if found is not None:
+                    bound = min(bound, float(solver.best_objective_bound))
+                    if _science(problem, prep, found) > _science(problem, prep, visits):
+                        visits = found
+            objective = float(_science(problem, prep, visits))
+            status = "OPTIMAL" if objective >= np.floor(bound + 1e-9) else status
+        phase = {"phase1_s": clock.elapsed(), "windows": windows}
         details.update(visit_nodes=len(final.keys), slew_pairs=0,
                        candidates=int(sum(final.useful[t].size for t, _ in final.keys)))
     details.update(phase)
@@ -163,7 +200,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
 
 
 def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, science_end,
-                        bound_share, kernel_rounds, subsolvers, hint):
+                        bound_share, kernel_rounds, kernel_share, subsolvers, hint):
     """Phase 1 with sequence-dependent slews: the relaxation's bound, then the kernel search
     on the exact model. Returns (visits, objective, bound, status, final model, phase times)."""
     relax = CompactModel(problem, prep, cands, slews=False)
@@ -180,53 +217,132 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
     if relaxed is None:
         phase["phase1_s"] = clock.elapsed()
         return None, float("nan"), bound, solver.status_name(code), relax, phase
-    best = max((_repaired(problem, prep, relaxed), list(greedy)),
+    # the relaxation's schedule and the greedy one made valid and improved (real slews)
+    best = max((improve(problem, prep, relaxed, cands=cands), improve(problem, prep, greedy,
+                                                                      cands=cands)),
                key=lambda v: _science(problem, prep, v))
+    phase["repaired_priority_sum"] = _priority_sum(problem, best)
+    phase["repaired_s"] = clock.elapsed()
     proven = code == cp_model.OPTIMAL and not gap_violations(prep, relaxed)
-    rounds = []
-    final = None
-    kernel = {t for t, _ in relaxed}
+    kernel = {t for t, _ in relaxed} | {t for t, _ in best}
     if proven:  # the relaxation's optimum keeps every real slew: it is the optimum
         best = relaxed
-    order = _kernel_order(problem, prep, kernel)
-    bucket = int(np.clip(len(order) // 8, 10, 25))  # a kernel grows by 10-25 targets a round
-    hint_visits = relaxed  # round 0 repairs the relaxation's schedule; later rounds the best
-    r = 0
-    while not proven and clock.left(science_end):
-        covers_all = not order
-        final = CompactModel(problem, prep, cands, targets=kernel)
-        final.maximise_science(at_most=int(np.floor(bound + 1e-9)))
-        final.hint(hint_visits)
-        wall, det = clock.until(science_end)
-        share = 1.0 / max(kernel_rounds - r, 1)  # a round that ends early leaves its time
-        wall = None if wall is None else wall * share
-        det = None if det is None else det * share
-        solver, code, found = final.solve(time_limit_s=wall, deterministic_time=det,
-                                          subsolvers=subsolvers, **run)
-        clock.charge(solver)
-        if found is not None and _science(problem, prep, found) > _science(problem, prep, best):
-            best = found
-        value = _science(problem, prep, best)
-        if covers_all and code in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-            bound = min(bound, float(solver.best_objective_bound))  # the exact model, all targets
-        rounds.append({"targets": len(final.useful), "slew_pairs": len(final.pairs),
-                       "status": solver.status_name(code), "priority_sum": value / PRIORITY_SCALE,
-                       "at_s": round(clock.elapsed(), 3)})
-        proven = value >= np.floor(bound + 1e-9)
-        if covers_all:
-            break
-        hint_visits = best
-        kernel |= set(order[:bucket])
-        order = order[bucket:]
-        r += 1
-    if final is None:  # no search round ran: the last model is the relaxation's
+    search = _KernelSearch(problem, prep, cands, kernel, bound, clock, run, subsolvers)
+    search.best = best
+    windows = []
+    if not proven:  # the first kernel, for kernel_share of the search time
+        kernel_end = science_end - (1.0 - kernel_share) * max(science_end - _fraction(clock), 0)
+        proven = search.rounds(kernel_end, max_rounds=kernel_rounds)
+    if not proven:  # windows of the night re-optimised over every target
+        search.best, proven = _window_search(problem, prep, cands, search.best, search.bound,
+                                             clock, run, windows, science_end=science_end)
+    if not proven:  # time left: larger kernels, up to every target (the exact model's bound)
+        proven = search.rounds(science_end)
+    best, bound, final, rounds = search.best, search.bound, search.final, search.log
+    if final is None or any(t not in final.useful for t, _ in best):
         final = CompactModel(problem, prep, cands, targets={t for t, _ in best})
     objective = float(_science(problem, prep, best))
-    phase.update(phase1_s=clock.elapsed(), kernel_rounds=rounds,
+    phase.update(phase1_s=clock.elapsed(), kernel_rounds=rounds, windows=windows,
                  visit_nodes=len(final.keys), slew_pairs=len(final.pairs),
                  candidates=int(sum(final.useful[t].size for t, _ in final.keys)))
     status = "OPTIMAL" if objective >= np.floor(bound + 1e-9) else "FEASIBLE"
     return best, objective, float(np.floor(bound + 1e-9)), status, final, phase
+
+
+class _KernelSearch:
+    """Kernel search on the exact model: each round solves the model on the kernel's targets
+    hinted with the best valid schedule so far (``science <= bound``), and the next kernel adds
+    the 10-25 unused targets of highest priority per slot; a round on every target tightens
+    the bound to the exact model's."""
+
+    def __init__(self, problem, prep, cands, kernel, bound, clock, run, subsolvers):
+        self.problem, self.prep, self.cands = problem, prep, cands
+        self.kernel, self.bound, self.clock = set(kernel), bound, clock
+        self.run, self.subsolvers = run, subsolvers
+        self.order = _kernel_order(problem, prep, self.kernel)
+        self.bucket = int(np.clip(len(self.order) // 8, 10, 25))
+        self.best, self.final, self.log, self.done = [], None, [], False
+
+    def rounds(self, until: float, max_rounds: int | None = None) -> bool:
+        """Rounds until ``until`` (a fraction of the limit), each an equal share of the time
+        left (a round proven on its kernel leaves its time to the next). Returns proven."""
+        problem, prep, clock = self.problem, self.prep, self.clock
+        r = 0
+        while not self.done and (max_rounds is None or r < max_rounds) and clock.left(until):
+            covers_all = not self.order
+            model = CompactModel(problem, prep, self.cands, targets=self.kernel)
+            model.maximise_science(at_most=int(np.floor(self.bound + 1e-9)))
+            model.hint(self.best)
+            wall, det = clock.until(until)
+            planned = max_rounds if max_rounds is not None else r + 1 + int(
+                np.ceil(len(self.order) / self.bucket))
+            share = 1.0 / max(planned - r, 1)
+            wall = None if wall is None else wall * share
+            det = None if det is None else det * share
+            solver, code, found = model.solve(time_limit_s=wall, deterministic_time=det,
+                                              subsolvers=self.subsolvers, **self.run)
+            clock.charge(solver)
+            self.final = model
+            if found is not None and _science(problem, prep, found) > _science(problem, prep,
+                                                                               self.best):
+                self.best = found
+            value = _science(problem, prep, self.best)
+            if covers_all and code in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+                self.bound = min(self.bound, float(solver.best_objective_bound))
+                self.done = True  # the exact model on every target: nothing larger to try
+            self.log.append({"targets": len(model.useful), "slew_pairs": len(model.pairs),
+                             "status": solver.status_name(code),
+                             "priority_sum": value / PRIORITY_SCALE,
+                             "at_s": round(clock.elapsed(), 3)})
+            if value >= np.floor(self.bound + 1e-9):
+                return True
+            self.kernel |= set(self.order[:self.bucket])
+            self.order = self.order[self.bucket:]
+            r += 1
+        return _science(problem, prep, self.best) >= np.floor(self.bound + 1e-9)
+
+
+def _fraction(clock) -> float:
+    """The fraction of the time limit used so far: of the work limit when there is one (a
+    reproducible split), else of the wall-clock limit."""
+    if clock.det:
+        return clock.work / clock.det
+    return clock.elapsed() / clock.limit_s if clock.limit_s else 0.0
+
+
+def _window_search(problem, prep, cands, best, bound, clock, run, windows, *, science_end,
+                   window_s: float = 14400.0, step_cap: float = 0.1, max_targets: int = 30):
+    """Large-neighbourhood search over time windows of ``window_s`` (the night's visits in a
+    window re-optimised exactly, :func:`.window.window_step`), windows overlapping by half,
+    sweeping the night while time is left and the last sweep improved; each step gets at
+    most ``step_cap`` of the limit. Returns (best visits, proven)."""
+    width = max(int(np.ceil(window_s / problem.slot_s)), 2)
+    target = int(np.floor(bound + 1e-9))
+    sweep, improved = 0, True
+    while improved and clock.left(science_end):
+        improved = False
+        offset = (sweep % 3) * width // 6
+        for lo in range(offset - width // 2, problem.n_slots, width // 2):
+            wall, _ = clock.until(science_end)
+            if not clock.left(science_end) or (wall is not None and wall < _BUILD_MARGIN_S):
+                break  # (a step builds its model first: no step that the limit cuts short)
+            wall, det = clock.until(science_end, cap=step_cap)
+            before = _science(problem, prep, best)
+            kw = dict(time_limit_s=wall, deterministic_time=det, subsolvers=SUBSOLVERS, **run)
+            best, solver = window_step(problem, prep, cands, best, max(lo, 0), lo + width,
+                                       max_targets=max_targets, solve_kw=kw)
+            if solver is not None:
+                clock.charge(solver)
+            value = _science(problem, prep, best)
+            if value > before:
+                improved = True
+                windows.append({"window": [int(max(lo, 0)), int(lo + width)],
+                                "priority_sum": value / PRIORITY_SCALE,
+                                "at_s": round(clock.elapsed(), 3)})
+            if value >= target:
+                return best, True
+        sweep += 1
+    return best, False
 
 
 def _kernel_order(problem, prep, kernel):
@@ -234,23 +350,6 @@ def _kernel_order(problem, prep, kernel):
     rest = [t for t in np.flatnonzero(prep.allowed.any(axis=1)) if t not in kernel]
     density = problem.priority / (prep.visit_slots + prep.lead_in)
     return sorted(rest, key=lambda t: (-density[t], t))
-
-
-def _repaired(problem, prep, visits):
-    """The relaxation's schedule made valid: while two consecutive visits are closer than their
-    real gap, drop the one of lower priority (removing a visit only widens the gaps)."""
-    visits = sorted(visits, key=lambda v: v[1])
-    while True:
-        bad = gap_violations(prep, visits)
-        if not bad:
-            return visits
-        k = max(bad[0], 0)
-        if bad[0] < 0:
-            drop = 0
-        else:  # the lower-priority visit of the pair goes
-            keep_first = problem.priority[visits[k][0]] > problem.priority[visits[k + 1][0]]
-            drop = k + 1 if keep_first else k
-        visits.pop(drop)
 
 
 def _tie_break(problem, prep, model, visits, objective, clock, run, details, *, stride, share):
@@ -264,7 +363,7 @@ def _tie_break(problem, prep, model, visits, objective, clock, run, details, *, 
     if model.keys and share > 0:
         model.hint(visits)
         model.minimise_tie_break(int(round(objective)))
-        wall, det = clock.until(1.0, cap=share)
+        wall, det = clock.until(1.0 - _RESULT_RESERVE, cap=share)
         solver, code, found = model.solve(time_limit_s=wall, deterministic_time=det,
                                           subsolvers=None, light_presolve=True, **run)
         clock.charge(solver)

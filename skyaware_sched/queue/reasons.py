@@ -97,17 +97,27 @@ def unscheduled_reasons(problem: QueueProblem, visits, status: str) -> list[str]
 
 def _contested_reason(problem, t, allowed, occupied, owner, status, largest_gap,
                       lead) -> str:
-    need = lead + int(problem.visit_slots[t])
-    windows = [(max(0, s - lead), s + int(problem.visit_slots[t]))
-               for s in np.flatnonzero(allowed)]
-    if any(not occupied[a:b].any() for a, b in windows):
+    length = int(problem.visit_slots[t])
+    need = lead + length
+    starts = np.flatnonzero(allowed)
+    lo, hi = np.maximum(0, starts - lead), starts + length  # each window [lo, hi)
+    busy = np.r_[0, np.cumsum(occupied, dtype=np.int64)]
+    if (busy[np.minimum(hi, occupied.size)] - busy[lo] == 0).any():
         return REASON_NOT_FOUND if status not in ("OPTIMAL", "HEURISTIC") \
             else REASON_FREE_UNUSED
     if largest_gap < need:
         return REASON_NIGHT_FULL
-    prio = problem.priority
-    if all((prio[np.unique(owner[a:b][owner[a:b] >= 0])] >= prio[t]).any()
-           for a, b in windows):
+    # the highest priority among the visits owning a slot of each window
+    owner_prio = np.where(owner >= 0, problem.priority[np.maximum(owner, 0)], -np.inf)
+    padded = np.r_[owner_prio, np.full(need, -np.inf)]
+    top = np.lib.stride_tricks.sliding_window_view(padded, need)[:, :need].max(axis=1)
+    widths = hi - lo  # windows cut by the start of the night are shorter than need
+    short = widths < need
+    best = top[lo]
+    if short.any():
+        best[short] = [owner_prio[a:b].max(initial=-np.inf) for a, b in zip(lo[short],
+                                                                           hi[short])]
+    if (best >= problem.priority[t]).all():
         return REASON_LOST
     return REASON_CROWDED
 
