@@ -6,12 +6,16 @@ dv chunks (:mod:`skyaware_sched.tables.build`), the feasibility's target chunks
 weather realisations (:mod:`skyaware_sched.semester`). :func:`run_tasks` returns
 ``[fn(task, *shared) for task in tasks]`` in task order wherever they ran, so a result never
 depends on where or how it was computed (each caller makes its tasks' random streams depend
-on the task only).
+on the task only). The warnings a task raises in a worker come back with its result and
+are raised again here, once each (so :func:`skyaware_sched.notes.collect_warnings` turns them
+into notes as it does for work done in this process; a worker's own stderr would print each
+once per worker, unasked: bench_semester printed astropy's IERS warning over and over).
 """
 from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import warnings
 from concurrent.futures import ProcessPoolExecutor
 
 from .errors import InputError
@@ -46,6 +50,7 @@ def run_tasks(fn, tasks, *, shared=(), scheduler=None, workers: int = 1,
         out = _in_processes(fn, tasks, shared, min(int(workers), len(tasks)))
     else:
         out = _on_dask(fn, tasks, shared, scheduler)
+    out = _rewarn(out)
     if progress:
         progress(len(tasks), len(tasks))
     return out
@@ -63,7 +68,32 @@ def _start_worker(shared):
 
 
 def _call_with_shared(fn, task):
-    return fn(task, *_SHARED)
+    return _recording_warnings(fn, task, *_SHARED)
+
+
+def _recording_warnings(fn, task, *shared):
+    """(fn(task, *shared), the distinct (category, message) of the warnings it raised)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = fn(task, *shared)
+    raised = []
+    for w in caught:
+        item = (w.category, str(w.message))
+        if item not in raised:
+            raised.append(item)
+    return result, raised
+
+
+def _rewarn(pairs) -> list:
+    """The results of :func:`_recording_warnings` calls, their warnings raised here once
+    each (in task order)."""
+    seen = set()
+    for _result, raised in pairs:
+        for category, message in raised:
+            if (category, message) not in seen:
+                seen.add((category, message))
+                warnings.warn(message, category, stacklevel=3)
+    return [result for result, _raised in pairs]
 
 
 def _in_processes(fn, tasks, shared, workers: int) -> list:
@@ -104,7 +134,8 @@ def _on_dask(fn, tasks, shared, scheduler) -> list:
                          field="scheduler") from None
     try:
         remote = client.scatter(list(shared), broadcast=True) if shared else []
-        futures = [client.submit(fn, task, *remote, pure=False) for task in tasks]
+        futures = [client.submit(_recording_warnings, fn, task, *remote, pure=False)
+                   for task in tasks]
         return client.gather(futures)
     finally:
         if own:
