@@ -162,7 +162,7 @@ def test_danger_windows_from_chosen_rvs(tmp_path, table):
                  for d in res.grid.nights]).utc
     c = SkyCoord(200 * u.deg, 10 * u.deg)
     bc = c.radial_velocity_correction(obstime=mids, location=site.location).to_value(u.km / u.s)
-    lo, hi = res.danger_band_kms
+    lo, hi = res.danger_band_kms[1]
     inside = (np.abs(bc) > lo + 1.0) & (np.abs(bc) < hi - 1.0)  # clear of the edges
     outside = (np.abs(bc) < lo - 1.0) | (np.abs(bc) > hi + 1.0)
     flagged = res.danger_nights[1]
@@ -268,3 +268,32 @@ def test_cli_run_with_the_packaged_tables(tmp_path, capsys):
     np.testing.assert_allclose(df["hours_under_budget"], per_method)
     assert set(df["best_method"]) <= {"none", "broadband"}
     assert (out / "report.md").read_text().count("![") == 2  # program + one calendar
+
+
+def test_each_star_reads_its_own_types_danger_band(tmp_path):
+    """A G2 and an M2 star (packaged NEID HR tables): each target's |dv| band is its type's
+    table's (the M dwarf's narrower CCF puts its band's lower edge nearer dv = 0), in the
+    table, the reason and program.json, and the nights are judged against it."""
+    from skyaware_sched.tables import load_table
+
+    rows = {"name": ["sun-like", "m-dwarf"], "ra": [200.0, 200.0], "dec": [10.0, 10.0],
+            "vmag": [7.0, 7.0], "rv_kms": [0.0, 0.0], "rv_err_kms": [0.1, 0.1],
+            "sptype": ["G2V", "M2V"]}
+    tg = _targets(tmp_path, rows)
+    res = assess_feasibility(tg, "kpno", instrument="neid-hr", methods=["none"],
+                             start="2027-03-01", end="2027-03-06", step=60 * u.min,
+                             max_plots=0)
+    g2 = danger_band(load_table("neid-hr", "none", sptype="G2"))
+    m2 = danger_band(load_table("neid-hr", "none", sptype="M2"))
+    assert m2[0] < g2[0] - 0.5
+    np.testing.assert_allclose(res.danger_band_kms, [g2, m2])
+    df = res.table.set_index("target")
+    assert df.loc["m-dwarf", "danger_band_lo_kms"] == pytest.approx(m2[0])
+    assert res.program["danger_band_kms"] == {"G2": list(g2), "M2": list(m2)}
+    # the nights: each star's own band (the G2 star's against the G2 band, the M dwarf's
+    # against the M2 band: with one RV they differ only through the band)
+    from skyaware_sched.feasibility.summary import danger_nights
+    from skyaware_sched.sites import load_site
+    site = load_site("kpno")
+    assert np.array_equal(res.danger_nights[0], danger_nights(tg, res.grid, site, g2)[0])
+    assert np.array_equal(res.danger_nights[1], danger_nights(tg, res.grid, site, m2)[1])

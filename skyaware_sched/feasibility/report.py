@@ -60,8 +60,9 @@ def write_report(result: FeasibilityResult, out_dir, *, title: str | None = None
         f"supply): {p['dark_hours_needed']:.1f} h "
         f"({100 * p['dark_fraction_of_request']:.0f}% of the request)",
         f"- dv danger band (uncorrected table, bias per unit flux ratio > "
-        f"{100 * DANGER_FRACTION:.0f}% of its maximum): |dv| in "
-        f"{p['danger_band_kms'][0]:.1f}-{p['danger_band_kms'][1]:.1f} km/s", "",
+        f"{100 * DANGER_FRACTION:.0f}% of its maximum, by the star's type): |dv| in "
+        + ", ".join(f"{lo:.1f}-{hi:.1f} km/s ({k})"
+                    for k, (lo, hi) in p["danger_band_kms"].items()), "",
     ]
     for note in result.notes:
         lines.append(f"- Note: {note}")

@@ -25,7 +25,7 @@ class FeasibilityResult:
     observable_phase: np.ndarray          # (n_targets, 3) slots
     feasible_phase: dict                  # method -> (n_targets, 3) slots
     danger_nights: np.ndarray             # (n_targets, n_nights) bool
-    danger_band_kms: tuple
+    danger_band_kms: np.ndarray           # (n_targets, 2) |dv| band, km/s (its type's table)
     moon_illumination_night: np.ndarray   # (n_nights,) at local midnight
     plotted: np.ndarray                   # indices of targets with slot arrays
     slot_total_ms: dict                   # method -> (n_plotted, n_slots)

@@ -16,7 +16,6 @@ from ..errors import InputError
 from ..forecast import AUTO, NightGrid
 from ..forecast.table_types import group_types, star_types
 from ..magnitudes import NO_MAGNITUDE_REASON
-from ..sptypes import DEFAULT_SPTYPE
 from .phases import MOON_PHASE_THRESHOLDS, PHASES
 from .result import FeasibilityResult
 from .thresholds import danger_band, min_sky_minus_v
@@ -64,6 +63,7 @@ class TargetFigures:
     dark_needed: np.ndarray
     rv_known: np.ndarray
     danger: np.ndarray         # (n_t, n_nights)
+    bands: np.ndarray          # (n_t, 2) |dv| danger band, km/s (its type's table)
     min_sky_minus_v: dict      # method -> (n_t,)
     vmag: np.ndarray           # (n_t,) NaN: no magnitude
     auto_mix: list             # (n_t,) "none 80%, model_subtraction 20%": what auto used
@@ -76,22 +76,22 @@ def summarise(targets, grid: NightGrid, methods: list, groups: dict, budget_ms: 
     """The FeasibilityResult of ``targets`` from the gathered chunk sums. ``groups``: per
     method the tables the targets read by spectral type
     (:func:`~skyaware_sched.forecast.table_types.type_tables`)."""
-    band = danger_band(reference_table(groups))
-    fig = _target_figures(targets, grid, methods, groups, budget_ms, site, sums, band,
+    bands, band_by_type = target_danger_bands(groups, len(targets))
+    fig = _target_figures(targets, grid, methods, groups, budget_ms, site, sums, bands,
                           requested_nights)
     months = np.array([f"{d.year:04d}-{d.month:02d}" for d in grid.nights])
     month_keys = [str(k) for k in dict.fromkeys(months)]
-    verdicts, reasons = zip(*[_verdict(i, fig, methods, band) for i in range(len(targets))]) \
+    verdicts, reasons = zip(*[_verdict(i, fig, methods) for i in range(len(targets))]) \
         if len(targets) else ((), ())
     df = _target_table(targets, grid, methods, fig, sums, list(verdicts), list(reasons),
                        months, month_keys)
     program = _program(targets, grid, methods, budget_ms, site, inst, fig, sums,
-                       list(verdicts), band, months, month_keys)
+                       list(verdicts), band_by_type, months, month_keys)
     return FeasibilityResult(
         table=df, program=program, grid=grid, methods=list(methods), best_method=fig.best,
         observable_slots=sums.observable_slots, feasible_slots=sums.feasible_slots,
         observable_phase=sums.observable_phase, feasible_phase=sums.feasible_phase,
-        danger_nights=fig.danger, danger_band_kms=band, moon_illumination_night=illum_night,
+        danger_nights=fig.danger, danger_band_kms=bands, moon_illumination_night=illum_night,
         plotted=plotted, slot_total_ms=sums.slot_total_ms,
         slot_observable=sums.slot_observable, budget_ms=budget_ms, site_id=site.id,
         instrument=inst.id,
@@ -100,14 +100,20 @@ def summarise(targets, grid: NightGrid, methods: list, groups: dict, budget_ms: 
             for m, g in groups.items()}, notes=notes)
 
 
-def reference_table(groups: dict):
-    """The table the danger band is read from: the uncorrected method's (else the first
-    method's), of the G2 star where one reads it (else the first type's)."""
+def target_danger_bands(groups: dict, n_t: int) -> tuple[np.ndarray, dict]:
+    """((n_t, 2) |dv| danger band of each target, km/s; {type: (lo, hi)}), each target's from
+    the uncorrected method's table (else the first method's) of its spectral type: the
+    band follows the star's CCF (M2 0.5-7.0 km/s, G2 1.5-7.5 km/s for NEID HR)."""
     group = groups.get("none", next(iter(groups.values())))
-    return next((t for _, t in group if t.sptype == DEFAULT_SPTYPE), group[0][1])
+    bands = np.full((n_t, 2), np.nan)
+    by_type = {}
+    for rows, table in group:
+        by_type.setdefault(table.sptype, danger_band(table))
+        bands[rows] = by_type[table.sptype]
+    return bands, by_type
 
 
-def _target_figures(targets, grid, methods, groups, budget_ms, site, sums: SlotSums, band,
+def _target_figures(targets, grid, methods, groups, budget_ms, site, sums: SlotSums, bands,
                     requested_nights) -> TargetFigures:
     h = grid.step_s / 3600.0
     n_t = len(targets)
@@ -131,7 +137,7 @@ def _target_figures(targets, grid, methods, groups, budget_ms, site, sums: SlotS
                                     getattr(targets, "min_night_spacing_d", np.zeros(n_t))),
         dark_needed=np.clip(req_h - grey_bright, 0.0, dark_h),
         rv_known=np.asarray(targets.rv_known, bool),
-        danger=danger_nights(targets, grid, site, band),
+        danger=danger_nights(targets, grid, site, bands), bands=bands,
         min_sky_minus_v=_min_sky_minus_v(groups, methods, targets, budget_ms),
         table_types={m: group_types(g, n_t) for m, g in groups.items()},
         vmag=np.asarray(targets.vmag, dtype=float),
@@ -164,11 +170,13 @@ def auto_mix_text(auto_method_slots: dict, i: int) -> str:
                      sorted(counts.items(), key=lambda kv: -kv[1])) if total else ""
 
 
-def danger_nights(targets, grid: NightGrid, site, band) -> np.ndarray:
+def danger_nights(targets, grid: NightGrid, site, bands) -> np.ndarray:
     """(n_targets, n_nights) bool: the star's dv from the Moon's or the zodiacal light's
-    velocity (its range over the RV uncertainty, at local midnight) enters the |dv| danger
-    ``band`` (km/s). False without a catalogue RV (unknown: the forecast assumed the worst
-    dv anyway)."""
+    velocity (its range over the RV uncertainty, at local midnight) enters its |dv| danger
+    band (``bands``: (lo, hi) km/s, one for all or (n_targets, 2)). False without a catalogue
+    RV (unknown: the forecast assumed the worst dv anyway)."""
+    bands = np.broadcast_to(np.asarray(bands, dtype=float), (len(targets), 2))
+    band_lo, band_hi = bands[:, :1], bands[:, 1:]
     mid = Time([datetime.combine(d + timedelta(days=1), dtime(0, 0), tzinfo=site.tz)
                 for d in grid.nights]).utc
     dvs = vel.dv_by_source(targets, mid, site.location, sources=("moon", "zodiacal"))
@@ -179,7 +187,7 @@ def danger_nights(targets, grid: NightGrid, site, band) -> np.ndarray:
         lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
         abs_lo = np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(np.abs(lo), np.abs(hi)))
         abs_hi = np.maximum(np.abs(lo), np.abs(hi))
-        danger |= (abs_hi >= band[0]) & (abs_lo <= band[1])
+        danger |= (abs_hi >= band_lo) & (abs_lo <= band_hi)
     danger[~np.asarray(targets.rv_known, bool)] = False
     return danger
 
@@ -219,7 +227,7 @@ def requested_hours(targets, requested_nights):
     return visits * texp / 3600.0 * nights, nights
 
 
-def _verdict(i: int, f: TargetFigures, methods: list, band) -> tuple[str, str]:
+def _verdict(i: int, f: TargetFigures, methods: list) -> tuple[str, str]:
     """(verdict, reason) of target ``i``."""
     why = []
     if not np.isfinite(f.vmag[i]):
@@ -234,7 +242,7 @@ def _verdict(i: int, f: TargetFigures, methods: list, band) -> tuple[str, str]:
     if not f.rv_known[i]:
         why.append("no catalogue RV: worst case over dv assumed")
     elif f.danger[i].any():
-        why.append(f"dv in the danger band ({band[0]:.1f}-{band[1]:.1f} km/s) on "
+        why.append(f"dv in the danger band ({f.bands[i, 0]:.1f}-{f.bands[i, 1]:.1f} km/s) on "
                    f"{int(f.danger[i].sum())} nights")
     d = f.min_sky_minus_v[f.best[i]][i]
     if np.isfinite(d):
@@ -325,6 +333,7 @@ def _target_table(targets, grid, methods, f: TargetFigures, sums: SlotSums, verd
     df["best_month"] = best_month
     df["worst_month"] = worst_month
     df["danger_nights"] = f.danger.sum(axis=1)
+    df["danger_band_lo_kms"], df["danger_band_hi_kms"] = f.bands[:, 0], f.bands[:, 1]
     df["danger_windows"] = [format_runs(night_runs(f.danger[i], grid.nights)) if f.rv_known[i]
                             else "unknown (no RV)" for i in range(len(targets))]
     if AUTO in methods:
@@ -343,7 +352,7 @@ def _best_table_types(f: TargetFigures, methods) -> np.ndarray:
 
 
 def _program(targets, grid, methods, budget_ms, site, inst, f: TargetFigures,
-             sums: SlotSums, verdicts, band, months, month_keys) -> dict:
+             sums: SlotSums, verdicts, band_by_type, months, month_keys) -> dict:
     """The program level (program.json). Telescope hours in which at least one target is
     under budget are not known from the per-target sums: the sums and the shortfall are
     reported, and the telescope hours from the per-slot masks."""
@@ -374,7 +383,7 @@ def _program(targets, grid, methods, budget_ms, site, inst, f: TargetFigures,
         "hours_under_budget_by_month": {str(k): float(f.feas_best_n[:, months == k].sum() * h)
                                         for k in month_keys},
         "moon_phase_thresholds": list(MOON_PHASE_THRESHOLDS),
-        "danger_band_kms": list(band),
+        "danger_band_kms": {k: list(v) for k, v in band_by_type.items()},
         "target_slots_evaluated": int(sums.evaluated),
         "target_slots_total": int(n_t * grid.n_slots),
     }
