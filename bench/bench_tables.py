@@ -5,6 +5,8 @@
 Uses the packaged table when it exists, else a synthetic table of the shipped grid shape
 (V 0-16 x sky 14-24 x dv -60..60, 0.25 km/s within |dv| < 15). The baseline interpolates
 the same stored fields (linear, float64 as scipy requires) and applies the same flux laws.
+The first lookup of the process (numba loading the compiled kernel from its cache, or
+compiling it) is timed on its own line and left out of the rates.
 """
 from __future__ import annotations
 
@@ -79,7 +81,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from scipy.interpolate import RegularGridInterpolator
 
-    from skyaware_sched.tables import available_tables, load_table
+    from skyaware_sched.tables import available_tables, kernel, load_table
 
     if (args.instrument, args.method) in available_tables():
         table = load_table(args.instrument, args.method)
@@ -92,7 +94,12 @@ def main(argv=None):
     V = rng.uniform(0, 16, n)
     S = rng.uniform(14, 24, n)
     D = rng.uniform(-60, 60, n)
-    table.lookup(V[:1000], S[:1000], D[:1000])  # warm up
+    # the first call loads the compiled kernel from numba's cache or compiles it
+    t_first = time.perf_counter()
+    table.lookup(V[:1000], S[:1000], D[:1000])
+    t_first = time.perf_counter() - t_first
+    first_how = ("loaded from numba's cache" if kernel.interpolate.stats.cache_hits
+                 else "compiled (no cache yet)")
     t_ours, c_ours = best_of(lambda: table.lookup(V, S, D), args.repeat)
     t_exp, c_exp = best_of(lambda: table.lookup(V, S, D, exptime_s=900.0), args.repeat)
     rgis = {name: RegularGridInterpolator((table.vmag, table.sky_sb, table.dv_kms),
@@ -120,6 +127,8 @@ def main(argv=None):
                            ("scipy RGI (baseline)", (t_scipy, c_scipy))):
         print(f"{label_:<22}: wall {t * 1e3:7.1f} ms {n / t / 1e6:6.2f} M/s | "
               f"cpu {c * 1e3:7.1f} ms {n / c / 1e6:6.2f} M/s")
+    print(f"first call            : {t_first:7.2f} s wall, kernel {first_how} (not in the "
+          f"rates above)")
     print(f"speed-up over scipy   : {t_scipy / t_ours:6.1f} x (wall), "
           f"{c_scipy / c_ours:6.1f} x (cpu)")
     print(f"bias vs scipy (same trilinear scheme): max difference {rel_b:.1e} of the largest "

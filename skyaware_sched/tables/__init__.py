@@ -2,7 +2,8 @@
 fast by everything downstream (forecast, queue, feasibility, app).
 
 - :mod:`.format`: the on-disk schema (``.npz`` + JSON metadata, checksum), save/load;
-- :mod:`.lookup`: :class:`ErrorTable` and its vectorised interpolation, the out-of-grid policy;
+- :mod:`.lookup`: :class:`ErrorTable`, its lookup and the out-of-grid policy; :mod:`.kernel`
+  the compiled (numba) interpolation it calls;
 - :mod:`.build`: generation from the simulator, locally in parallel or on a Dask cluster.
 """
 from .format import SCHEMA_VERSION, TableError

@@ -27,9 +27,10 @@ instrument's standard exposure time ``t0`` and reference conditions):
 Each field's flux and exposure-time exponents are part of the metadata (``fields``), so the
 lookup applies the law written in the file, not one hard-wired here.
 
-Lookup: trilinear interpolation of the normalised fields on the grid (custom index
-arithmetic, float32, chunked so temporaries stay in cache; variances log-linear across V
-and sky), then the flux laws applied with the REAL V and sky. Out-of-grid policy (documented in docs/tables.md; always flagged):
+Lookup: trilinear interpolation of the normalised fields on the grid (index arithmetic,
+float32; variances log-linear across V and sky), then the flux laws applied with the REAL V
+and sky, compiled (:mod:`.kernel`; this module prepares its arrays). Out-of-grid policy
+(documented in docs/tables.md; always flagged):
 
 - V or sky outside the grid: the normalised fields are taken at the nearest grid edge and
   the physical laws above carry the value beyond it (bias ~ rho**p = 10**(-0.4 p (sky - V))
@@ -60,11 +61,10 @@ import numpy as np
 from ..errors import InputError
 from ..sptypes import DEFAULT_SPTYPE, TypeChoice, nearest_type, parse_sptype, teff_of
 from .conditions import StarConditions
+from . import kernel
 from .format import AXES, FLOOR_ARRAY, TableError, read_table_bytes, read_table_file
 from .index import INDEX_NAME, PACKAGE_DATA, check_listed, directory_index, packaged_index
 
-_LOG2_10_04 = np.float32(0.4 * np.log2(10.0))  # 10**(-0.4 m) = 2**(-_LOG2_10_04 m)
-CHUNK = 1 << 15
 #: interpolation modes of the stored fields -> power of the stored value (0: linear; else
 #: linear in dv, then log across V and sky, the stored value being value**(1/power))
 _LOG_POWER = {"linear": 0, "log_vmag_sky": 1, "sqrt_dv_log_vmag_sky": 2}
@@ -109,50 +109,37 @@ def _parse_filename(name: str) -> tuple[str, str, str] | None:
 
 
 class _Axis:
-    """Locate points on one grid axis: cell index ``i`` and fraction ``t`` in [0, 1].
+    """One grid axis as the kernel locates points on it (cell index and fraction in [0, 1]).
 
     Uniform axes use ``(x - x0) / h`` directly; piecewise-uniform ones (dv: fine near 0,
     coarse beyond) map a fine lattice (step = smallest node spacing) to cells through a small
-    lookup array, so locating never needs a search. Points outside are clamped to the edge.
+    lookup array ``lut`` (empty for a uniform axis), so locating never needs a search. Points
+    outside are clamped to the edge.
     """
 
     def __init__(self, nodes: np.ndarray):
         nodes = np.asarray(nodes, dtype=np.float64)
-        self.nodes = nodes
         self.n = nodes.size
-        self.lo, self.hi = float(nodes[0]), float(nodes[-1])
         steps = np.diff(nodes)
         h = float(steps.min())
         lattice = (nodes - nodes[0]) / h
-        self.uniform = bool(np.allclose(steps, h, rtol=1e-9, atol=0))
+        uniform = bool(np.allclose(steps, h, rtol=1e-9, atol=0))
         on_lattice = np.allclose(lattice, np.round(lattice), rtol=0, atol=1e-6)
         if not on_lattice:
             raise TableError("grid nodes must lie on a lattice of the smallest spacing "
                              "(piecewise-uniform axis)")
-        self.lo32, self.hi32 = np.float32(self.lo), np.float32(self.hi)
+        self.lo32, self.hi32 = np.float32(nodes[0]), np.float32(nodes[-1])
         self.inv_h = np.float32(1.0 / h)
-        if self.uniform:
-            self.lut = None
+        if uniform:
+            self.lut = np.empty(0, dtype=np.intp)
+            self.nodes32 = np.empty(0, dtype=np.float32)
+            self.inv_w32 = np.empty(0, dtype=np.float32)
         else:
             n_lat = int(round(lattice[-1]))
             cell_of_lattice = np.searchsorted(np.round(lattice), np.arange(n_lat), side="right") - 1
             self.lut = np.clip(cell_of_lattice, 0, self.n - 2).astype(np.intp)
-            self.n_lat = n_lat
             self.nodes32 = nodes.astype(np.float32)
             self.inv_w32 = (1.0 / steps).astype(np.float32)
-
-    def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        xc = np.fmin(np.fmax(x, self.lo32), self.hi32)  # fmax/fmin also map NaN to an edge
-        u = (xc - self.lo32) * self.inv_h
-        k = u.astype(np.intp)
-        if self.lut is None:
-            np.minimum(k, self.n - 2, out=k)
-            t = u - k.astype(np.float32)
-            return k, t
-        np.minimum(k, self.n_lat - 1, out=k)
-        i = self.lut[k]
-        t = (xc - self.nodes32[i]) * self.inv_w32[i]
-        return i, t
 
 
 @dataclass
@@ -246,37 +233,45 @@ class ErrorTable:
         return cls(arrays, metadata, source=str(path))
 
     def _prepare_kernel(self):
-        """Per field, (value, next-dv value - value) float32 pairs, so that one gather returns
-        both dv neighbours and the dv interpolation is one multiply-add; two fields share one
-        16-byte gather (complex128 view), a lone one an 8-byte one (complex64); and the
-        offsets of the 4 (V, sky) corners of a cell."""
+        """The arrays :func:`.kernel.interpolate` reads: the fields node by node (dv fastest,
+        so that both dv neighbours of a corner are one read); per field its law (flux and
+        exposure-time exponents), interpolation mode and part; the axes."""
         names = list(self.fields)
-        self._kernel_names = names
-        self._groups = []   # (field indices, packed 1-D array)
-        for start in range(0, len(names), 2):
-            members = list(range(start, min(start + 2, len(names))))
-            packed = np.zeros(self.shape + (2 * len(members),), dtype=np.float32)
-            for j, k in enumerate(members):
-                f = self.arrays[names[k]]
-                packed[..., 2 * j] = f
-                packed[..., :-1, 2 * j + 1] = f[..., 1:] - f[..., :-1]
-            view = np.complex64 if len(members) == 1 else np.complex128
-            self._groups.append((members, packed.reshape(-1, 2 * len(members)).view(view)
-                                 .ravel()))
-        n_v, n_s, n_d = self.shape
-        self._offsets = (0, n_d, n_s * n_d, n_s * n_d + n_d)
-        self._laws = []
-        for k, name in enumerate(names):
+        log_power, role, var_row, p_star, p_sky, p_t = [], [], [], [], [], []
+        self._var_names = []
+        for name in names:
             f = self.fields[name]
             mode = f.get("interpolation", "linear")
             if mode not in _LOG_POWER:
                 raise TableError(f"field '{name}': unknown interpolation '{mode}'",
                                  file=self.source or None)
-            # is_log: 0 (linear), else the power of the stored value (2: a square root)
-            self._laws.append((k, name, np.float32(f["star_flux_power"]),
-                               np.float32(f["sky_flux_power"]), float(f["exptime_power"]),
-                               _LOG_POWER[mode], f["part"]))
-        self._has_correction = any(law[6] == "correction_noise" for law in self._laws)
+            log_power.append(_LOG_POWER[mode])
+            p_star.append(f["star_flux_power"])
+            p_sky.append(f["sky_flux_power"])
+            p_t.append(f["exptime_power"])
+            if name == "bias_norm":
+                role.append(kernel.ROLE_BIAS)
+                var_row.append(-1)
+                continue
+            role.append(kernel.ROLE_SIGMA if f["part"] == "sigma" else kernel.ROLE_CORRECTION)
+            var_row.append(kernel.N_MAIN_ROWS + len(self._var_names))
+            self._var_names.append(name[:-5] + "_ms2")
+        axes = self._axes
+        dv_axis = axes[2]
+        self._kernel_args = dict(
+            axes_f=np.array([[ax.lo32, ax.hi32, ax.inv_h] for ax in axes], dtype=np.float32),
+            axes_i=np.array([ax.n for ax in axes], dtype=np.intp),
+            lut_d=dv_axis.lut, nodes_d=dv_axis.nodes32, inv_w_d=dv_axis.inv_w32,
+            values=np.stack([self.arrays[name] for name in names], axis=-1).ravel(),
+            log_power=np.array(log_power, dtype=np.intp), role=np.array(role, dtype=np.intp),
+            var_row=np.array(var_row, dtype=np.intp),
+            p_star=np.array(p_star, dtype=np.float32), p_sky=np.array(p_sky, dtype=np.float32),
+            p_t=np.array(p_t, dtype=np.float32),
+            sky_photon=names.index("var_sky_photon_norm") if "var_sky_photon_norm" in names
+            else -1,
+            bits=np.array([LookupFlag.VMAG_BRIGHT, LookupFlag.VMAG_FAINT, LookupFlag.SKY_FAINT,
+                           LookupFlag.SKY_BRIGHT, LookupFlag.UNSAFE, LookupFlag.DV_FAR,
+                           LookupFlag.NONFINITE, LookupFlag.NO_DATA], dtype=np.uint8))
 
     # -- lookup ---------------------------------------------------------------------------
     def lookup(self, vmag, sky_sb, dv_kms, exptime_s=None, *, nonsolar_sb=None) -> LookupResult:
@@ -306,113 +301,25 @@ class ErrorTable:
         shape = arrs[0].shape
         flat = [np.ascontiguousarray(a).reshape(-1) for a in arrs]
         V, S, D = flat[:3]
-        T = flat[3] if exptime_s is not None else None
-        NS = flat[-1] if nonsolar_sb is not None else None
-        if T is not None and not np.all(T[np.isfinite(T)] > 0):
+        none = np.empty(0, dtype=np.float32)
+        T = flat[3] if exptime_s is not None else none
+        NS = flat[-1] if nonsolar_sb is not None else none
+        if not np.all(T[np.isfinite(T)] > 0):
             raise InputError("exposure time must be > 0 s", field="exptime_s")
-        n = V.size
-        out = {k: np.empty(n, dtype=np.float32) for k in ("bias_ms", "sigma_ms", "total_ms",
-                                                          "correction_noise_ms", "floor_ms")}
-        var_out = {name[:-5] + "_ms2": np.empty(n, dtype=np.float32)
-                   for name in self._kernel_names if name != "bias_norm"}
-        flags = np.empty(n, dtype=np.uint8)
-        for s in range(0, n, CHUNK):
-            e = min(n, s + CHUNK)
-            self._lookup_chunk(V[s:e], S[s:e], D[s:e], None if T is None else T[s:e],
-                               None if NS is None else NS[s:e],
-                               {k: v[s:e] for k, v in out.items()},
-                               {k: v[s:e] for k, v in var_out.items()}, flags[s:e])
-        res = {k: v.reshape(shape) for k, v in out.items()}
-        return LookupResult(flags=flags.reshape(shape),
-                            variance_ms2={k: v.reshape(shape) for k, v in var_out.items()}, **res)
-
-    def _lookup_chunk(self, V, S, D, T, NS, out, var_out, flags):
-        (iv, tv), (is_, ts), (id_, td) = (ax.locate(x) for ax, x in zip(self._axes, (V, S, D)))
-        n_s, n_d = self.shape[1], self.shape[2]
-        base = (iv * n_s + is_) * n_d + id_
-        corners = [base] + [base + off for off in self._offsets[1:]]
-        vals = [None] * len(self._laws)
-        for members, packed in self._groups:
-            # along dv: value + td * step (variances stored as square roots: linear in dv
-            # follows a variance that vanishes like dv^2 at dv = 0)
-            width = 2 * len(members)
-            per_field = [[] for _ in members]
-            for idx in corners:
-                p = np.take(packed, idx).view(np.float32).reshape(-1, width)
-                for j in range(len(members)):
-                    per_field[j].append(p[:, 2 * j] + td * p[:, 2 * j + 1])
-            for j, k in enumerate(members):
-                c = per_field[j]
-                if self._laws[k][5]:  # then in log across V and sky: any power of rho exact
-                    c = [np.log2(ci) for ci in c]  # stored values > 0 (the builder floors)
-                c00, c01, c10, c11 = c
-                c0 = c00 + ts * (c01 - c00)
-                c1 = c10 + ts * (c11 - c10)
-                vals[k] = c0 + tv * (c1 - c0)
-        x = np.exp2(_LOG2_10_04 * V)  # 1 / F_star, for the floor
-        rt = None if T is None else np.float32(self.exptime_s) / T   # t0 / t
-        var_part = {"sigma": np.zeros(V.size, dtype=np.float32),
-                    "correction_noise": (np.zeros(V.size, dtype=np.float32)
-                                         if self._has_correction else None)}
-        for k, name, p_star, p_sky, p_t, is_log, part in self._laws:
-            # physical = stored * F_star**p_star * F_sky**p_sky * (t/t0)**p_t, F = 10**(-0.4 m)
-            arg = (p_star * V + p_sky * S) * (-_LOG2_10_04)
-            if is_log == 2:  # interpolated log2 sqrt(value / law): one exp2 gives the value
-                val = np.exp2(vals[k] + vals[k] + arg)
-            elif is_log:     # interpolated log2(value / law)
-                val = np.exp2(vals[k] + arg)
-            else:
-                val = vals[k] * np.exp2(arg)
-            if rt is not None and p_t != 0.0:
-                val *= rt if p_t == -1.0 else rt ** np.float32(-p_t)
-            if name == "bias_norm":
-                out["bias_ms"][...] = val
-                out["bias_ms"][np.abs(D) > self._dv_max] = 0.0
-                continue
-            if NS is not None and name == "var_sky_photon_norm":
-                val *= 1.0 + np.exp2(-_LOG2_10_04 * (NS - S))
-            var_out[name[:-5] + "_ms2"][...] = val
-            var_part[part] += val
-        np.sqrt(var_part["sigma"], out=out["sigma_ms"])
-        if self._has_correction:
-            np.sqrt(var_part["correction_noise"], out=out["correction_noise_ms"])
-        else:
-            out["correction_noise_ms"].fill(0.0)
-        np.add(np.abs(out["bias_ms"]), out["sigma_ms"], out=out["total_ms"])
-
-        # floor: model sqrt(a/F + b/F^2) (F = star flux) times the tabulated correction
-        a = np.float32(self._floor_a) * x
-        b = np.float32(self._floor_b) * x * x
-        if rt is not None:
-            a *= rt
-            b *= rt * rt
-        c = self._floor_corr
-        corr = c[iv] + tv * (c[iv + 1] - c[iv])
-        np.multiply(np.sqrt(a + b), corr, out=out["floor_ms"])
-
-        # flags
-        ax_v, ax_s = self._axes[0], self._axes[1]
-        flags[...] = (V < ax_v.lo32) * np.uint8(LookupFlag.VMAG_BRIGHT)
-        flags |= (V > ax_v.hi32) * np.uint8(LookupFlag.VMAG_FAINT)
-        flags |= (S > ax_s.hi32) * np.uint8(LookupFlag.SKY_FAINT)
-        bright = S < ax_s.lo32
-        flags |= bright * np.uint8(LookupFlag.SKY_BRIGHT | LookupFlag.UNSAFE)
-        flags |= ((S - V) < np.float32(self._min_contrast_mag)) * np.uint8(LookupFlag.UNSAFE)
-        flags |= (np.abs(D) > self._dv_max) * np.uint8(LookupFlag.DV_FAR)
-        if self._has_nan:
-            nodata = np.isnan(out["total_ms"])
-            if nodata.any():
-                flags[nodata] |= np.uint8(LookupFlag.NO_DATA | LookupFlag.UNSAFE)
-        finite = np.isfinite(V) & np.isfinite(S) & np.isfinite(D)
-        if T is not None:
-            finite &= np.isfinite(T)
-        if NS is not None:
-            finite &= ~np.isnan(NS)
-        if not finite.all():
-            bad = ~finite
-            flags[bad] = LookupFlag.NONFINITE | LookupFlag.UNSAFE
-            for arr in list(out.values()) + list(var_out.values()):
-                arr[bad] = np.nan
+        out = np.empty((kernel.N_MAIN_ROWS + len(self._var_names), V.size), dtype=np.float32)
+        flags = np.empty(V.size, dtype=np.uint8)
+        kernel.interpolate(V, S, D, T, NS, np.float32(self.exptime_s),
+                           floor_a=np.float32(self._floor_a), floor_b=np.float32(self._floor_b),
+                           floor_corr=self._floor_corr, dv_max=self._dv_max,
+                           min_contrast=np.float32(self._min_contrast_mag),
+                           has_nan=self._has_nan, out=out, flags=flags, **self._kernel_args)
+        rows = {name: out[row].reshape(shape) for name, row in
+                (("bias_ms", kernel.BIAS), ("sigma_ms", kernel.SIGMA),
+                 ("total_ms", kernel.TOTAL), ("correction_noise_ms", kernel.CORRECTION),
+                 ("floor_ms", kernel.FLOOR))}
+        variances = {name: out[kernel.N_MAIN_ROWS + j].reshape(shape)
+                     for j, name in enumerate(self._var_names)}
+        return LookupResult(flags=flags.reshape(shape), variance_ms2=variances, **rows)
 
     # -- whole-grid views -----------------------------------------------------------------
     def grid_values(self, exptime_s=None) -> dict[str, np.ndarray]:
