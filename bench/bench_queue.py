@@ -24,8 +24,12 @@ slews,
 through ``skyaware_sched.nightly.plan_night`` on a bright-Moon night (2027-04-18, 97% lit)
 and a dark one (2027-04-06).
 
-    python bench/bench_queue.py            # 13 min on 2 cores at load 8-13
+    python bench/bench_queue.py            # 13-17 min on 2 cores at load 5-9
     python bench/bench_queue.py --quick    # 10 s limits, 100 targets, no LP bound
+    python bench/bench_queue.py --sizes 100 --models wiyn --scale 0 --no-real   # one night
+
+Every CP-SAT run here is wall-clock limited (the real forecast too: ``plan_night`` defaults
+to a deterministic limit, so the bench passes ``wall_clock=True``).
 """
 from __future__ import annotations
 
@@ -138,7 +142,7 @@ def bench_real(args, limit):
     for night, label in (("2027-04-18", "bright Moon"), ("2027-04-06", "dark")):
         plan = plan_night(targets, night, instrument="neid-hr", method="none",
                           budget=10 * u.cm / u.s, time_limit_s=limit,
-                          num_workers=args.workers, slews=True,
+                          num_workers=args.workers, slews=True, wall_clock=True,
                           baselines=("greedy", "astroplan"))
         rows = [row(f"CP-SAT {limit:g} s", plan.result)]
         rows += [row({"greedy": "greedy (same forecast)",

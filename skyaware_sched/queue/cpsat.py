@@ -6,9 +6,10 @@ deterministic work units for reproducible runs):
 
 1. the science (priority sum).
    * Fixed overhead: the compact model is exact; CP-SAT maximises the science, hinted with the
-     greedy schedule improved by local search (:mod:`.repair`), and usually proves it; if not
-     within 80 % of the science time, windows of the night are re-optimised (:mod:`.window`)
-     and the model runs again from the best schedule with the time left.
+     greedy schedule, and usually proves it; if not within 80 % of the science time, its best
+     schedule is improved by local search (:mod:`.repair`), windows of the night are
+     re-optimised (:mod:`.window`) and the model runs again from the best schedule with the
+     time left.
    * Sequence-dependent slews: (a) the BOUND, the relaxation in which every visit only needs
      the least gap into and out of its target (model.Prepared.lead_in / lead_out); CP-SAT
      proves its optimum in seconds and that optimum bounds every valid schedule. If the
@@ -145,9 +146,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     else:
         final = CompactModel(problem, prep, cands)
         final.maximise_science()
-        if hint:  # the greedy schedule improved by local search (repair.improve)
-            greedy = max((greedy, improve(problem, prep, greedy, cands=cands)),
-                         key=lambda v: _science(problem, prep, v))
+        if hint:  # (the greedy schedule: hinted with it improved, the proofs took 2-4x longer)
             final.hint(greedy)
         # the exact model for most of the time; unproven, windows, then the model again
         until = science_end - (1.0 - _FIXED_MODEL_SHARE) * max(science_end - _fraction(clock), 0)
@@ -158,7 +157,9 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         status = solver.status_name(code)
         objective, bound = _objective_and_bound(solver, visits)
         windows = []
-        if visits is not None and code != cp_model.OPTIMAL:
+        if visits is not None and code != cp_model.OPTIMAL:  # local search, windows, proof
+            visits = max((visits, improve(problem, prep, visits, cands=cands)),
+                         key=lambda v: _science(problem, prep, v))
             visits, proven = _window_search(problem, prep, cands, visits, bound, clock, run,
                                             windows, science_end=science_end)
             if not proven and clock.left(science_end):  # time left: prove from the best
