@@ -162,6 +162,15 @@ def test_missing_table_is_explained(table_dir):
     assert len(at.get("vega_lite_chart")) >= 3
 
 
+def test_the_sidebar_says_a_table_directory_has_no_index(table_dir):
+    """The user's table directory (SKYAWARE_SCHED_TABLE_DIR) has no index.json: the sidebar
+    says its tables were not checked against one, on every page."""
+    for page in ("Tonight", "Tables"):
+        at = make_app(page)
+        text = " ".join(c.value for c in at.sidebar.caption)
+        assert "no index.json" in text and "tables index DIR" in text, text
+
+
 def test_target_explorer(table_dir):
     at = make_app("Target explorer")
     from skyaware_sched.targets import demo_targets

@@ -19,7 +19,7 @@ from skyaware_sched.cli import main
 from skyaware_sched.errors import InputWarning
 from skyaware_sched.tables import TableError, load_table
 from skyaware_sched.tables.format import read_table_file, write_table_file
-from skyaware_sched.tables.index import PACKAGE_DATA
+from skyaware_sched.tables.index import PACKAGE_DATA, unindexed_note
 
 PAIR = ("neid-hr", "none")
 NAME = "neid-hr__none.npz"
@@ -86,8 +86,10 @@ def test_a_directory_without_an_index_loads_with_a_note_and_tables_index_writes_
     _tamper_and_resign(d / NAME)  # the user's own table, say
     with pytest.warns(InputWarning, match="no index.json"):
         load_table(*PAIR, path=d / NAME)
+    assert "no index.json" in unindexed_note(d)
     assert main(["tables", "index", str(d)]) == 0
     assert "1 table(s)" in capsys.readouterr().out
+    assert unindexed_note(d) is None
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         load_table(*PAIR, path=d / NAME)  # now listed with its own checksum

@@ -32,6 +32,7 @@ from skyaware_sched.outputs import markdown_text
 from skyaware_sched.sites import load_site, site_ids
 from skyaware_sched.sky import SkyModel
 from skyaware_sched.tables import available_tables as packaged_tables, load_table
+from skyaware_sched.tables.index import unindexed_note
 from skyaware_sched.tables.lookup import PACKAGE_DATA, table_filename
 from skyaware_sched.targets import demo_targets as demo_targets_list, read_targets
 
@@ -325,6 +326,12 @@ def sidebar() -> tuple[str, Inputs]:
                 st.session_state["_targets_upload"] = (data, name)
                 label = name
 
+    table_dir = _table_dir()
+    if table_dir is not None and table_dir.is_dir():
+        note = unindexed_note(table_dir)
+        sb.caption(f"Error tables: {markdown_text(str(table_dir))}"
+                   + (f". {markdown_text(note.split(': ', 1)[1])}" if note else
+                      " (checked against its index.json)"))
     sb.subheader("Instrument and night")
     ids = instrument_ids()
     instrument = sb.selectbox("Instrument", ids, index=ids.index("neid-hr")

@@ -31,7 +31,7 @@ from ..errors import InputWarning
 from .format import TableError
 
 __all__ = ["INDEX_NAME", "PACKAGE_DATA", "index_entries", "packaged_index",
-           "directory_index", "check_listed"]
+           "directory_index", "check_listed", "unindexed_note"]
 
 INDEX_NAME = "index.json"
 #: the package that holds the shipped tables and their index
@@ -81,12 +81,21 @@ def _read_index_file(path: str, mtime_ns: int, size: int) -> dict[str, str]:
     return index_entries(data, path)
 
 
+def unindexed_note(directory) -> str | None:
+    """The note for a table directory without an ``index.json`` (None when it has one)."""
+    directory = Path(directory).resolve()
+    if (directory / INDEX_NAME).is_file():
+        return None
+    return (f"{directory}: no {INDEX_NAME}, so its tables were read without a check against "
+            "an index (each file's own digest and checksum were verified; 'skyaware-sched "
+            "tables index DIR' writes an index)")
+
+
 @functools.lru_cache(maxsize=32)
 def _note_unindexed(directory: str) -> None:
-    warnings.warn(InputWarning(
-        f"{directory}: no {INDEX_NAME}, so its tables were read without a check against an "
-        "index (each file's own digest and checksum were verified; 'skyaware-sched tables "
-        "index DIR' writes an index)"), stacklevel=3)
+    note = unindexed_note(directory)
+    if note:
+        warnings.warn(InputWarning(note), stacklevel=3)
 
 
 def check_listed(name: str, checksum: str, entries: dict[str, str], *, index, file) -> None:
