@@ -293,6 +293,11 @@ def default_semester(today: date) -> tuple[date, date]:
     return date(start_year, 8, 1), date(start_year + 1, 1, 31)
 
 
+def _sentence(text: str) -> str:
+    """``text`` with its first letter upper-case (the rest as it is)."""
+    return text[:1].upper() + text[1:]
+
+
 def sidebar() -> tuple[str, Inputs]:
     """Draw the sidebar; return (page, Inputs)."""
     sb = st.sidebar
@@ -330,7 +335,7 @@ def sidebar() -> tuple[str, Inputs]:
     if table_dir is not None and table_dir.is_dir():
         note = unindexed_note(table_dir)
         sb.caption(f"Error tables: {markdown_text(str(table_dir))}"
-                   + (f". {markdown_text(note.split(': ', 1)[1])}" if note else
+                   + (f". {_sentence(markdown_text(note.split(': ', 1)[1]))}" if note else
                       " (checked against its index.json)"))
     sb.subheader("Instrument and night")
     ids = instrument_ids()
