@@ -168,7 +168,7 @@ def test_the_sidebar_says_a_table_directory_has_no_index(table_dir):
     for page in ("Tonight", "Tables"):
         at = make_app(page)
         text = " ".join(c.value for c in at.sidebar.caption)
-        assert "no index.json" in text and "tables index DIR" in text, text
+        assert "No index.json" in text and "tables index DIR" in text, text
 
 
 def test_target_explorer(table_dir):
