@@ -81,6 +81,18 @@ class _Clock:
                 det = min(det, cap * self.det)
         return wall, det
 
+    def used(self) -> float:
+        """The fraction of the limit used so far: of the work limit when there is one (a
+        reproducible split), else of the wall-clock limit."""
+        if self.det:
+            return self.work / self.det
+        return self.elapsed() / self.limit_s if self.limit_s else 0.0
+
+    def split(self, end: float, share: float) -> float:
+        """The fraction of the limit at which ``share`` of the time from now to ``end`` (a
+        fraction of the limit) has gone."""
+        return end - (1.0 - share) * max(end - self.used(), 0)
+
     def left(self, fraction: float) -> bool:
         wall, det = self.until(fraction)
         return (wall is None or wall > 0.1) and (det is None or det > 0.02)
@@ -149,8 +161,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         if hint:  # (the greedy schedule: hinted with it improved, the proofs took 2-4x longer)
             final.hint(greedy)
         # the exact model for most of the time; unproven, windows, then the model again
-        until = science_end - (1.0 - _FIXED_MODEL_SHARE) * max(science_end - _fraction(clock), 0)
-        wall, det = clock.until(until)
+        wall, det = clock.until(clock.split(science_end, _FIXED_MODEL_SHARE))
         solver, code, visits = final.solve(time_limit_s=wall, deterministic_time=det,
                                            subsolvers=subsolvers, **run)
         clock.charge(solver)
@@ -173,7 +184,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                     if _science(problem, prep, found) > _science(problem, prep, visits):
                         visits = found
             objective = float(_science(problem, prep, visits))
-            status = "OPTIMAL" if objective >= np.floor(bound + 1e-9) else status
+            status = "OPTIMAL" if objective >= _whole(bound) else status
         phase = {"phase1_s": clock.elapsed(), "windows": windows}
         details.update(visit_nodes=len(final.keys), slew_pairs=0,
                        candidates=int(sum(final.useful[t].size for t, _ in final.keys)))
@@ -232,8 +243,7 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
     search.best = best
     windows = []
     if not proven:  # the first kernel, for kernel_share of the search time
-        kernel_end = science_end - (1.0 - kernel_share) * max(science_end - _fraction(clock), 0)
-        proven = search.rounds(kernel_end, max_rounds=kernel_rounds)
+        proven = search.rounds(clock.split(science_end, kernel_share), max_rounds=kernel_rounds)
     if not proven:  # windows of the night re-optimised over every target
         search.best, proven = _window_search(problem, prep, cands, search.best, search.bound,
                                              clock, run, windows, science_end=science_end)
@@ -246,8 +256,8 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
     phase.update(phase1_s=clock.elapsed(), kernel_rounds=rounds, windows=windows,
                  visit_nodes=len(final.keys), slew_pairs=len(final.pairs),
                  candidates=int(sum(final.useful[t].size for t, _ in final.keys)))
-    status = "OPTIMAL" if objective >= np.floor(bound + 1e-9) else "FEASIBLE"
-    return best, objective, float(np.floor(bound + 1e-9)), status, final, phase
+    status = "OPTIMAL" if objective >= _whole(bound) else "FEASIBLE"
+    return best, objective, float(_whole(bound)), status, final, phase
 
 
 class _KernelSearch:
@@ -272,7 +282,7 @@ class _KernelSearch:
         while not self.done and (max_rounds is None or r < max_rounds) and clock.left(until):
             covers_all = not self.order
             model = CompactModel(problem, prep, self.cands, targets=self.kernel)
-            model.maximise_science(at_most=int(np.floor(self.bound + 1e-9)))
+            model.maximise_science(at_most=int(_whole(self.bound)))
             model.hint(self.best)
             wall, det = clock.until(until)
             planned = max_rounds if max_rounds is not None else r + 1 + int(
@@ -295,20 +305,12 @@ class _KernelSearch:
                              "status": solver.status_name(code),
                              "priority_sum": value / PRIORITY_SCALE,
                              "at_s": round(clock.elapsed(), 3)})
-            if value >= np.floor(self.bound + 1e-9):
+            if value >= _whole(self.bound):
                 return True
             self.kernel |= set(self.order[:self.bucket])
             self.order = self.order[self.bucket:]
             r += 1
-        return _science(problem, prep, self.best) >= np.floor(self.bound + 1e-9)
-
-
-def _fraction(clock) -> float:
-    """The fraction of the time limit used so far: of the work limit when there is one (a
-    reproducible split), else of the wall-clock limit."""
-    if clock.det:
-        return clock.work / clock.det
-    return clock.elapsed() / clock.limit_s if clock.limit_s else 0.0
+        return _science(problem, prep, self.best) >= _whole(self.bound)
 
 
 def _window_search(problem, prep, cands, best, bound, clock, run, windows, *, science_end,
@@ -318,7 +320,7 @@ def _window_search(problem, prep, cands, best, bound, clock, run, windows, *, sc
     sweeping the night while time is left and the last sweep improved; each step gets at
     most ``step_cap`` of the limit. Returns (best visits, proven)."""
     width = max(int(np.ceil(window_s / problem.slot_s)), 2)
-    target = int(np.floor(bound + 1e-9))
+    target = int(_whole(bound))
     sweep, improved = 0, True
     while improved and clock.left(science_end):
         improved = False
@@ -344,6 +346,12 @@ def _window_search(problem, prep, cands, best, bound, clock, run, windows, *, sc
                 return best, True
         sweep += 1
     return best, False
+
+
+def _whole(bound) -> float:
+    """The priority-sum bound as the whole number of units a schedule can reach (scores are
+    integers; 1e-9 absorbs CP-SAT's floating-point bound)."""
+    return np.floor(bound + 1e-9)
 
 
 def _kernel_order(problem, prep, kernel):
