@@ -153,8 +153,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         visits, objective, bound, status, final, phase = _science_with_slews(
             problem, prep, cands, greedy, clock, run, details, science_end=science_end,
             bound_share=bound_share, kernel_rounds=kernel_rounds, kernel_share=kernel_share,
-            subsolvers=subsolvers,
-            hint=hint)
+            subsolvers=subsolvers, hint=hint)
     else:
         final = CompactModel(problem, prep, cands)
         final.maximise_science()
@@ -300,7 +299,9 @@ class _KernelSearch:
             value = _science(problem, prep, self.best)
             if covers_all and code in (cp_model.OPTIMAL, cp_model.FEASIBLE):
                 self.bound = min(self.bound, float(solver.best_objective_bound))
-                self.done = True  # the exact model on every target: nothing larger to try
+                # the exact model on every target: nothing larger to try; unproven, a later
+                # round starts it again from the best schedule (the windows may improve it)
+                self.done = code == cp_model.OPTIMAL
             self.log.append({"targets": len(model.useful), "slew_pairs": len(model.pairs),
                              "status": solver.status_name(code),
                              "priority_sum": value / PRIORITY_SCALE,
@@ -313,16 +314,24 @@ class _KernelSearch:
         return _science(problem, prep, self.best) >= _whole(self.bound)
 
 
+#: the window search's neighbourhoods, (window length s, most targets), tried in turn: a sweep
+#: that improves nothing moves to the next, larger one (100-target WIYN-like night from 226:
+#: 4 h of 30 stalled at 226, 6 h of 40 reached 229 in 8 s)
+WINDOWS = ((7200.0, 20), (14400.0, 30), (21600.0, 40))
+
+
 def _window_search(problem, prep, cands, best, bound, clock, run, windows, *, science_end,
-                   window_s: float = 14400.0, step_cap: float = 0.1, max_targets: int = 30):
-    """Large-neighbourhood search over time windows of ``window_s`` (the night's visits in a
-    window re-optimised exactly, :func:`.window.window_step`), windows overlapping by half,
-    sweeping the night while time is left and the last sweep improved; each step gets at
-    most ``step_cap`` of the limit. Returns (best visits, proven)."""
-    width = max(int(np.ceil(window_s / problem.slot_s)), 2)
+                   sizes=WINDOWS, step_cap: float = 0.1):
+    """Large-neighbourhood search over time windows (the night's visits in a window
+    re-optimised exactly, :func:`.window.window_step`), windows overlapping by half, sweeping
+    the night while time is left; a sweep that improves nothing moves on to the next
+    neighbourhood of ``sizes`` (window seconds, most targets), the last one ends the search.
+    Each step gets at most ``step_cap`` of the limit. Returns (best visits, proven)."""
     target = int(_whole(bound))
-    sweep, improved = 0, True
-    while improved and clock.left(science_end):
+    sweep, size = 0, 0
+    while size < len(sizes) and clock.left(science_end):
+        window_s, max_targets = sizes[size]
+        width = max(int(np.ceil(window_s / problem.slot_s)), 2)
         improved = False
         offset = (sweep % 3) * width // 6
         for lo in range(offset - width // 2, problem.n_slots, width // 2):
@@ -345,6 +354,7 @@ def _window_search(problem, prep, cands, best, bound, clock, run, windows, *, sc
             if value >= target:
                 return best, True
         sweep += 1
+        size += 0 if improved else 1
     return best, False
 
 
