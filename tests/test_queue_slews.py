@@ -175,3 +175,35 @@ def test_repair_and_windows_against_brute_force(seed, overheads):
     whole, _ = window_step(problem, prep, cands, repaired, 0, problem.n_slots, solve_kw=run)
     assert check_schedule(problem, whole) == []
     assert sum(problem.priority[t] for t, _ in whole) == pytest.approx(optimum)
+
+
+@pytest.mark.parametrize("seed, overheads", [(12, SLOW), (20, SLOW_WRAP)])
+def test_window_search_moves_to_a_larger_neighbourhood_when_a_sweep_stalls(seed, overheads):
+    """Small windows alone stall below the brute-force optimum; a sweep that improves nothing
+    moves on to the next neighbourhood, and a window spanning the night (the exact model)
+    reaches the optimum; the search then ends by itself (a stalled last sweep), never
+    invalid."""
+    from skyaware_sched.queue import check_schedule, prepare
+    from skyaware_sched.queue.model import candidate_starts, science_units
+    from skyaware_sched.queue.window import window_search
+
+    problem = small_night(seed, overheads)
+    optimum = brute_force(problem)
+    prep = prepare(problem)
+    cands = [candidate_starts(prep.allowed[t], 1) for t in range(problem.n_targets)]
+    run = dict(time_limit_s=10.0, num_workers=2, seed=0, deterministic_time=None, log=False,
+               subsolvers=None)
+    start = solve_greedy(problem).visits
+    small = ((4 * problem.slot_s, 2),)  # 20-minute windows of at most 2 targets
+    night = (problem.n_slots * problem.slot_s, problem.n_targets)
+    results = {}
+    for name, sizes in (("small", small), ("escalating", small + (night,))):
+        calls = []
+        found, reached = window_search(
+            problem, prep, cands, start, target=science_units(prep, start) + 10**9,
+            step_limits=lambda: calls.append(1) or run, sizes=sizes)
+        assert not reached and check_schedule(problem, found) == []
+        results[name] = sum(problem.priority[t] for t, _ in found)
+        assert 0 < len(calls) < 100  # ended by a stalled sweep, not by the time
+    assert results["small"] < optimum - 1e-9
+    assert results["escalating"] == pytest.approx(optimum)

@@ -38,12 +38,12 @@ from ortools.sat.python import cp_model
 from .compact import CompactModel
 from .greedy import greedy_visits, shift_to_cheapest
 from .repair import improve
-from .model import Prepared, candidate_starts, gap_violations, prepare
+from .model import candidate_starts, gap_violations, prepare, science_units
 from .params import PRIORITY_SCALE, SUBSOLVERS, TIE_SCALE
 from .problem import QueueProblem
 from .result import QueueResult, SolverReport, build_result
 from .timeindexed import solve_time_indexed
-from .window import window_step
+from .window import window_search
 
 
 _BUILD_MARGIN_S = 1.0  # wall seconds a window step needs beyond its solve (model building)
@@ -169,7 +169,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         windows = []
         if visits is not None and code != cp_model.OPTIMAL:  # local search, windows, proof
             visits = max((visits, improve(problem, prep, visits, cands=cands)),
-                         key=lambda v: _science(problem, prep, v))
+                         key=lambda v: science_units(prep, v))
             visits, proven = _window_search(problem, prep, cands, visits, bound, clock, run,
                                             windows, science_end=science_end)
             if not proven and clock.left(science_end):  # time left: prove from the best
@@ -180,9 +180,9 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                 clock.charge(solver)
                 if found is not None:
                     bound = min(bound, float(solver.best_objective_bound))
-                    if _science(problem, prep, found) > _science(problem, prep, visits):
+                    if science_units(prep, found) > science_units(prep, visits):
                         visits = found
-            objective = float(_science(problem, prep, visits))
+            objective = float(science_units(prep, visits))
             status = "OPTIMAL" if objective >= _whole(bound) else status
         phase = {"phase1_s": clock.elapsed(), "windows": windows}
         details.update(visit_nodes=len(final.keys), slew_pairs=0,
@@ -231,7 +231,7 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
     # the relaxation's schedule and the greedy one made valid and improved (real slews)
     best = max((improve(problem, prep, relaxed, cands=cands), improve(problem, prep, greedy,
                                                                       cands=cands)),
-               key=lambda v: _science(problem, prep, v))
+               key=lambda v: science_units(prep, v))
     phase["repaired_priority_sum"] = _priority_sum(problem, best)
     phase["repaired_s"] = clock.elapsed()
     proven = code == cp_model.OPTIMAL and not gap_violations(prep, relaxed)
@@ -251,7 +251,7 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
     best, bound, final, rounds = search.best, search.bound, search.final, search.log
     if final is None or any(t not in final.useful for t, _ in best):
         final = CompactModel(problem, prep, cands, targets={t for t, _ in best})
-    objective = float(_science(problem, prep, best))
+    objective = float(science_units(prep, best))
     phase.update(phase1_s=clock.elapsed(), kernel_rounds=rounds, windows=windows,
                  visit_nodes=len(final.keys), slew_pairs=len(final.pairs),
                  candidates=int(sum(final.useful[t].size for t, _ in final.keys)))
@@ -293,10 +293,9 @@ class _KernelSearch:
                                               subsolvers=self.subsolvers, **self.run)
             clock.charge(solver)
             self.final = model
-            if found is not None and _science(problem, prep, found) > _science(problem, prep,
-                                                                               self.best):
+            if found is not None and science_units(prep, found) > science_units(prep, self.best):
                 self.best = found
-            value = _science(problem, prep, self.best)
+            value = science_units(prep, self.best)
             if covers_all and code in (cp_model.OPTIMAL, cp_model.FEASIBLE):
                 self.bound = min(self.bound, float(solver.best_objective_bound))
                 # the exact model on every target: nothing larger to try; unproven, a later
@@ -311,51 +310,27 @@ class _KernelSearch:
             self.kernel |= set(self.order[:self.bucket])
             self.order = self.order[self.bucket:]
             r += 1
-        return _science(problem, prep, self.best) >= _whole(self.bound)
-
-
-#: the window search's neighbourhoods, (window length s, most targets), tried in turn: a sweep
-#: that improves nothing moves to the next, larger one (100-target WIYN-like night from 226:
-#: 4 h of 30 stalled at 226, 6 h of 40 reached 229 in 8 s)
-WINDOWS = ((7200.0, 20), (14400.0, 30), (21600.0, 40))
+        return science_units(prep, self.best) >= _whole(self.bound)
 
 
 def _window_search(problem, prep, cands, best, bound, clock, run, windows, *, science_end,
-                   sizes=WINDOWS, step_cap: float = 0.1):
-    """Large-neighbourhood search over time windows (the night's visits in a window
-    re-optimised exactly, :func:`.window.window_step`), windows overlapping by half, sweeping
-    the night while time is left; a sweep that improves nothing moves on to the next
-    neighbourhood of ``sizes`` (window seconds, most targets), the last one ends the search.
-    Each step gets at most ``step_cap`` of the limit. Returns (best visits, proven)."""
-    target = int(_whole(bound))
-    sweep, size = 0, 0
-    while size < len(sizes) and clock.left(science_end):
-        window_s, max_targets = sizes[size]
-        width = max(int(np.ceil(window_s / problem.slot_s)), 2)
-        improved = False
-        offset = (sweep % 3) * width // 6
-        for lo in range(offset - width // 2, problem.n_slots, width // 2):
-            wall, _ = clock.until(science_end)
-            if not clock.left(science_end) or (wall is not None and wall < _BUILD_MARGIN_S):
-                break  # (a step builds its model first: no step that the limit cuts short)
-            wall, det = clock.until(science_end, cap=step_cap)
-            before = _science(problem, prep, best)
-            kw = dict(time_limit_s=wall, deterministic_time=det, subsolvers=SUBSOLVERS, **run)
-            best, solver = window_step(problem, prep, cands, best, max(lo, 0), lo + width,
-                                       max_targets=max_targets, solve_kw=kw)
-            if solver is not None:
-                clock.charge(solver)
-            value = _science(problem, prep, best)
-            if value > before:
-                improved = True
-                windows.append({"window": [int(max(lo, 0)), int(lo + width)],
-                                "priority_sum": value / PRIORITY_SCALE,
-                                "at_s": round(clock.elapsed(), 3)})
-            if value >= target:
-                return best, True
-        sweep += 1
-        size += 0 if improved else 1
-    return best, False
+                   step_cap: float = 0.1):
+    """:func:`.window.window_search` on the clock: each step gets at most ``step_cap`` of the
+    limit and none starts with less than ``_BUILD_MARGIN_S`` of wall time left (a step builds
+    its model first: no step that the limit cuts short). Returns (best visits, proven)."""
+    def step_limits():
+        wall, _ = clock.until(science_end)
+        if not clock.left(science_end) or (wall is not None and wall < _BUILD_MARGIN_S):
+            return None
+        wall, det = clock.until(science_end, cap=step_cap)
+        return dict(time_limit_s=wall, deterministic_time=det, subsolvers=SUBSOLVERS, **run)
+
+    def improved_by(window, value):
+        windows.append({"window": list(window), "priority_sum": value / PRIORITY_SCALE,
+                        "at_s": round(clock.elapsed(), 3)})
+
+    return window_search(problem, prep, cands, best, target=int(_whole(bound)),
+                         step_limits=step_limits, charge=clock.charge, improved_by=improved_by)
 
 
 def _whole(bound) -> float:
@@ -403,13 +378,6 @@ def _objective_and_bound(solver, visits):
 
 def _priority_sum(problem, visits) -> float:
     return float(sum(problem.priority[t] for t, _ in visits))
-
-
-def _science(problem: QueueProblem, prep: Prepared, visits) -> int:
-    """The phase-1 objective of visits, in integer units (priority x 100 minus penalties)."""
-    prio = np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1).astype(np.int64)
-    pen = np.rint(prep.penalty * PRIORITY_SCALE).astype(np.int64)
-    return int(sum(prio[t] - pen[t, s] for t, s in visits))
 
 
 def _tie_total(prep, visits) -> float:

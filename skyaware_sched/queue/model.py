@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .params import PRIORITY_SCALE
 from .problem import QueueProblem
 
 
@@ -38,6 +39,9 @@ class Prepared:
     tie : float (n, n_slots) in [0, 1], the tie-break cost of a visit starting there.
     penalty : float (n, n_slots) >= 0, soft-budget cost in priority units (0 if hard).
     accumulated : float (n, n_slots) sum of the visit's exposures' contamination (m/s).
+    value : int64 (n, n_slots), a visit's worth to the science starting there, in the solvers'
+        integer units: round(PRIORITY_SCALE x priority) (at least 1) less the soft-budget
+        penalty (see :func:`science_units`).
     """
 
     allowed: np.ndarray
@@ -52,6 +56,7 @@ class Prepared:
     tie: np.ndarray
     penalty: np.ndarray
     accumulated: np.ndarray
+    value: np.ndarray
 
     def gap(self, a: int, b: int, s: int) -> int:
         """Slots needed between the end of a visit of ``a`` and a visit of ``b`` starting in
@@ -181,7 +186,10 @@ def prepare(problem: QueueProblem) -> Prepared:
     return Prepared(allowed=allowed, lead=lead, gap_table=gap_table, max_gap=max_gap,
                     lead_in=lead_in, lead_in_repeat=lead_in_repeat, lead_out=lead_out,
                     visit_slots=problem.visit_slots, spacing_slots=problem.spacing_slots,
-                    tie=tie_cost(problem), penalty=penalty, accumulated=accumulated)
+                    tie=tie_cost(problem), penalty=penalty, accumulated=accumulated,
+                    value=(np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1)
+                           .astype(np.int64)[:, None]
+                           - np.rint(penalty * PRIORITY_SCALE).astype(np.int64)))
 
 
 def candidate_starts(allowed_row: np.ndarray, stride: int) -> np.ndarray:
@@ -195,6 +203,12 @@ def candidate_starts(allowed_row: np.ndarray, stride: int) -> np.ndarray:
     lasts = np.r_[idx[edges], idx[-1]]
     keep = idx[idx % stride == 0]
     return np.unique(np.r_[keep, firsts, lasts])
+
+
+def science_units(prep: Prepared, visits) -> int:
+    """The science of visits [(target, start)] in integer units (the CP-SAT objective):
+    the sum of their ``Prepared.value``."""
+    return int(sum(int(prep.value[t, s]) for t, s in visits))
 
 
 def gap_violations(prep: Prepared, visits) -> list[int]:

@@ -19,10 +19,7 @@ from __future__ import annotations
 
 import bisect
 
-import numpy as np
-
 from .model import Prepared, candidate_starts
-from .params import PRIORITY_SCALE
 from .problem import QueueProblem
 
 
@@ -39,8 +36,7 @@ class Sequencer:
         self.spacing = [max(int(prep.spacing_slots[t]), self.dur[t] + prep.gap(t, t, 0), 1)
                         for t in range(n)]
         self.visits = [int(v) for v in problem.visits]
-        prio = np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1).astype(np.int64)
-        self.value = prio[:, None] - np.rint(prep.penalty * PRIORITY_SCALE).astype(np.int64)
+        self.value = prep.value
         self.gt = prep.gap_table
         self.max_gap = int(prep.max_gap)
         self.cap = problem.budget.per_target_total_ms

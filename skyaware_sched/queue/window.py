@@ -9,16 +9,61 @@ neighbours, so the slews into and out of the window are exact). A target's visit
 window count against its request and keep their spacing. The subproblem is small (a few
 visits, tens of targets) and CP-SAT usually proves it in well under a second; the step keeps
 its result only if it is worth more. Windows overlap by half and sweep the night again while
-time is left and a sweep still improved.
+time is left; a sweep that improves nothing moves on to a larger neighbourhood (:data:`WINDOWS`),
+and the last one ends the search (:func:`window_search`).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .compact import CompactModel
-from .model import Prepared, gap_violations
-from .params import PRIORITY_SCALE
+from .model import Prepared, gap_violations, science_units
 from .problem import QueueProblem
+
+#: the neighbourhoods, (window length s, most targets), in the order tried: a sweep that
+#: improves nothing moves on to the next (docs/queue.md, "The search", has the measurements)
+WINDOWS = ((14400.0, 30), (21600.0, 40))
+
+
+def window_search(problem: QueueProblem, prep: Prepared, cands, best, *, target: int,
+                  step_limits, charge=None, improved_by=None, sizes=WINDOWS):
+    """(visits, reached) after sweeping windows over the night: for each neighbourhood of
+    ``sizes`` (window seconds, most targets) in turn, windows overlapping by half re-optimised
+    by :func:`window_step`, sweep after sweep (each shifted by a sixth of a window) while a
+    sweep improves; then the next neighbourhood; the last one that improves nothing ends it.
+
+    target : the science (integer units) that ends the search at once (the proven bound).
+    step_limits : called before every step; the step's CP-SAT keywords (time limits, workers,
+        seed, subsolvers, log), or None when no time is left.
+    charge : called with each step's solver (the caller's clock), if given.
+    improved_by : called as ``improved_by((lo, hi), science units)`` after every step that
+        improved the schedule, if given.
+    """
+    sweep, size = 0, 0
+    while size < len(sizes):
+        window_s, max_targets = sizes[size]
+        width = max(int(np.ceil(window_s / problem.slot_s)), 2)
+        improved = False
+        offset = (sweep % 3) * width // 6
+        for lo in range(offset - width // 2, problem.n_slots, width // 2):
+            kw = step_limits()
+            if kw is None:
+                return best, False
+            before = science_units(prep, best)
+            best, solver = window_step(problem, prep, cands, best, max(lo, 0), lo + width,
+                                       max_targets=int(max_targets), solve_kw=kw)
+            if solver is not None and charge is not None:
+                charge(solver)
+            value = science_units(prep, best)
+            if value > before:
+                improved = True
+                if improved_by is not None:
+                    improved_by((int(max(lo, 0)), int(lo + width)), value)
+            if value >= target:
+                return best, True
+        sweep += 1
+        size += 0 if improved else 1
+    return best, False
 
 
 def window_step(problem: QueueProblem, prep: Prepared, cands, visits, lo: int, hi: int, *,
@@ -64,9 +109,7 @@ def window_step(problem: QueueProblem, prep: Prepared, cands, visits, lo: int, h
         sub[t] = c
     fixed = [v for v in (before[-1:] + after[:1])]
     model = CompactModel(problem, prep, sub, targets=set(free), visits=count, fixed=fixed)
-    prio = np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1).astype(np.int64)
-    pen = np.rint(prep.penalty * PRIORITY_SCALE).astype(np.int64)
-    current = int(sum(prio[t] - pen[t, s] for t, s in inside))
+    current = science_units(prep, inside)
     model.model.add(model.science >= current)
     model.maximise_science()
     model.hint(inside)
@@ -74,7 +117,6 @@ def window_step(problem: QueueProblem, prep: Prepared, cands, visits, lo: int, h
     if found is None:
         return visits, solver
     new = sorted(outside + found, key=lambda v: v[1])
-    value = int(sum(prio[t] - pen[t, s] for t, s in found))
-    if value > current and not gap_violations(prep, new):
+    if science_units(prep, found) > current and not gap_violations(prep, new):
         return new, solver
     return visits, solver
