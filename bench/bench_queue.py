@@ -112,10 +112,14 @@ def kernel_line(result):
         return ""
     rounds = ", ".join(f"{k['targets']} targets -> {k['priority_sum']:g} ({k['at_s']:.1f} s)"
                        for k in d.get("kernel_rounds", []))
+    steps = d.get("windows", [])
+    windows = (f"{len(steps)} improving steps -> {steps[-1]['priority_sum']:g} "
+               f"({steps[-1]['at_s']:.1f} s)" if steps else "none improved")
     return (f"  relaxation: {d['relaxation_priority_sum']:g}, bound proven "
-            f"{d['bound_status'] == 'OPTIMAL'} at {d['bound_s']:.1f} s; kernel rounds: "
-            f"{rounds or 'none (the relaxation kept every slew)'}; tie-break "
-            f"{d.get('tie_break_status')} in {d.get('tie_break_s', 0):.1f} s")
+            f"{d['bound_status'] == 'OPTIMAL'} at {d['bound_s']:.1f} s; repaired "
+            f"{d.get('repaired_priority_sum', float('nan')):g}; kernel rounds: "
+            f"{rounds or 'none (the relaxation kept every slew)'}; windows: {windows}; "
+            f"tie-break {d.get('tie_break_status')} in {d.get('tie_break_s', 0):.1f} s")
 
 
 def bench_night(n, model, args, observer, limit, with_lp):
