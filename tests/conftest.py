@@ -1,6 +1,7 @@
 """Shared test fixtures."""
 from __future__ import annotations
 
+import signal
 import socket
 from importlib import util
 from pathlib import Path
@@ -8,6 +9,13 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+# A suite started with SIGINT ignored (``nohup ... &``, a background job of a non-interactive
+# shell) would inherit SIG_IGN into every process, and the interrupt tests would test nothing:
+# run as from a terminal, where Ctrl-C raises KeyboardInterrupt (and child processes, which
+# then start with SIG_DFL, do the same).
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_sessionstart(session):
