@@ -28,7 +28,7 @@ import numpy as np
 from ortools.sat.python import cp_model
 
 from .model import Prepared
-from .params import CONTAMINATION_SCALE, PRIORITY_SCALE, TIE_SCALE, set_params, solve_interruptible
+from .params import CONTAMINATION_SCALE, TIE_SCALE, set_params, solve_interruptible
 from .problem import QueueProblem
 
 
@@ -44,7 +44,7 @@ class CompactModel:
         self.problem, self.prep = problem, prep
         self.model = model = cp_model.CpModel()
         n_slots = problem.n_slots
-        self.prio_int = np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1).astype(np.int64)
+        self.prio_int = prep.priority_units
         targets = range(problem.n_targets) if targets is None else sorted(set(targets))
         cap = problem.budget.per_target_total_ms
         soft = bool(problem.budget.soft_weight)
@@ -52,7 +52,7 @@ class CompactModel:
         self.tie_tables, penalties, intervals = {}, [], []
         for t in targets:
             c = cands[t]
-            pen = np.rint(prep.penalty[t] * PRIORITY_SCALE).astype(np.int64)
+            pen = prep.penalty_units[t]
             useful = c[pen[c] < self.prio_int[t]] if c.size else c  # penalty < value
             if useful.size == 0:
                 continue

@@ -39,9 +39,11 @@ class Prepared:
     tie : float (n, n_slots) in [0, 1], the tie-break cost of a visit starting there.
     penalty : float (n, n_slots) >= 0, soft-budget cost in priority units (0 if hard).
     accumulated : float (n, n_slots) sum of the visit's exposures' contamination (m/s).
-    value : int64 (n, n_slots), a visit's worth to the science starting there, in the solvers'
-        integer units: round(PRIORITY_SCALE x priority) (at least 1) less the soft-budget
-        penalty (see :func:`science_units`).
+    priority_units : int64 (n,), round(PRIORITY_SCALE x priority), at least 1: a visit's
+        worth in the solvers' integer units; ``penalty_units`` int64 (n, n_slots) the
+        soft-budget penalty of a visit starting there, round(PRIORITY_SCALE x penalty).
+    value : int64 (n, n_slots), priority_units - penalty_units: a visit's worth to the
+        science starting there (see :func:`science_units`).
     """
 
     allowed: np.ndarray
@@ -56,6 +58,8 @@ class Prepared:
     tie: np.ndarray
     penalty: np.ndarray
     accumulated: np.ndarray
+    priority_units: np.ndarray
+    penalty_units: np.ndarray
     value: np.ndarray
 
     def gap(self, a: int, b: int, s: int) -> int:
@@ -183,13 +187,14 @@ def prepare(problem: QueueProblem) -> Prepared:
         accumulated = np.zeros((n, m))
     lead_in, lead_in_repeat, lead_out = relaxed_leads(problem, least, lead, max_gap,
                                                       allowed.any(axis=1))
+    priority_units = np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1).astype(np.int64)
+    penalty_units = np.rint(penalty * PRIORITY_SCALE).astype(np.int64)
     return Prepared(allowed=allowed, lead=lead, gap_table=gap_table, max_gap=max_gap,
                     lead_in=lead_in, lead_in_repeat=lead_in_repeat, lead_out=lead_out,
                     visit_slots=problem.visit_slots, spacing_slots=problem.spacing_slots,
                     tie=tie_cost(problem), penalty=penalty, accumulated=accumulated,
-                    value=(np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1)
-                           .astype(np.int64)[:, None]
-                           - np.rint(penalty * PRIORITY_SCALE).astype(np.int64)))
+                    priority_units=priority_units, penalty_units=penalty_units,
+                    value=priority_units[:, None] - penalty_units)
 
 
 def candidate_starts(allowed_row: np.ndarray, stride: int) -> np.ndarray:

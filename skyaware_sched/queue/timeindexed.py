@@ -30,7 +30,7 @@ def solve_time_indexed(problem: QueueProblem, prep: Prepared, *, time_limit_s, n
     cands = [candidate_starts(prep.allowed[t], stride) for t in range(n)]
     max_visits = int(sum(min(problem.visits[t], c.size) for t, c in enumerate(cands)))
     big_m = TIE_SCALE * (max_visits + 1)
-    prio_int = np.maximum(np.rint(problem.priority * PRIORITY_SCALE), 1).astype(np.int64)
+    prio_int = prep.priority_units
     x: dict[tuple[int, int], tuple[np.ndarray, list]] = {}  # (t, v) -> (starts, literals)
     presence, start_expr = {}, {}
     intervals, obj_vars, obj_coefs = [], [], []
