@@ -335,7 +335,7 @@ def sidebar() -> tuple[str, Inputs]:
     if table_dir is not None and table_dir.is_dir():
         note = unindexed_note(table_dir)
         sb.caption(f"Error tables: {markdown_text(str(table_dir))}"
-                   + (f". {_sentence(markdown_text(note.split(': ', 1)[1]))}" if note else
+                   + (f". {_sentence(markdown_text(note))}" if note else
                       " (checked against its index.json)"))
     sb.subheader("Instrument and night")
     ids = instrument_ids()

@@ -82,20 +82,20 @@ def _read_index_file(path: str, mtime_ns: int, size: int) -> dict[str, str]:
 
 
 def unindexed_note(directory) -> str | None:
-    """The note for a table directory without an ``index.json`` (None when it has one)."""
-    directory = Path(directory).resolve()
-    if (directory / INDEX_NAME).is_file():
+    """What reading a table directory without an ``index.json`` means (None when it has
+    one); the warning puts the directory before it, the app's sidebar after its caption."""
+    if (Path(directory) / INDEX_NAME).is_file():
         return None
-    return (f"{directory}: no {INDEX_NAME}, so its tables were read without a check against "
-            "an index (each file's own digest and checksum were verified; 'skyaware-sched "
-            "tables index DIR' writes an index)")
+    return (f"no {INDEX_NAME}, so its tables were read without a check against an index "
+            "(each file's own digest and checksum were verified; 'skyaware-sched tables "
+            "index DIR' writes an index)")
 
 
 @functools.lru_cache(maxsize=32)
 def _note_unindexed(directory: str) -> None:
     note = unindexed_note(directory)
     if note:
-        warnings.warn(InputWarning(note), stacklevel=3)
+        warnings.warn(InputWarning(f"{directory}: {note}"), stacklevel=3)
 
 
 def check_listed(name: str, checksum: str, entries: dict[str, str], *, index, file) -> None:
