@@ -159,25 +159,28 @@ def _without_wall_time(summary: dict) -> dict:
     return {k: v for k, v in summary.items() if k != "wall_s"}
 
 
-def solver_limits(time_limit_s: float, deterministic_time: float | None = None,
-                  wall_clock: bool = False) -> tuple[float | None, float]:
-    """(deterministic limit or None, wall-clock limit in s) for CP-SAT.
+def solver_limits(time_limit_s: float | None, deterministic_time: float | None = None,
+                  wall_clock: bool = False) -> tuple[float | None, float | None]:
+    """(deterministic limit or None, wall-clock limit in s or None) for CP-SAT.
 
     By default CP-SAT stops after :data:`DETERMINISTIC_UNITS_PER_S` x ``time_limit_s`` of
     its deterministic work units (independent of the machine's load), so a seed reproduces
     the queue, with a wall-clock safety net of :data:`WALL_SAFETY_FACTOR` x ``time_limit_s``;
     ``wall_clock``: a wall-clock limit (not reproducible). An explicit ``deterministic_time``
-    keeps ``time_limit_s`` as the wall-clock limit.
+    keeps ``time_limit_s`` as the wall-clock limit, or none at all when it is None (as
+    :func:`~skyaware_sched.queue.solve_cpsat` takes it).
     """
     if deterministic_time is not None:
-        return float(deterministic_time), float(time_limit_s)
+        return float(deterministic_time), (None if time_limit_s is None
+                                           else float(time_limit_s))
     if wall_clock:
         return None, float(time_limit_s)
     return (DETERMINISTIC_UNITS_PER_S * float(time_limit_s),
             WALL_SAFETY_FACTOR * float(time_limit_s))
 
 
-def _limit_note(solver, deterministic: float | None, wall_s: float) -> tuple[dict, str]:
+def _limit_note(solver, deterministic: float | None, wall_s: float | None
+                ) -> tuple[dict, str]:
     """The limit CP-SAT ran under (for queue.json) and a note when the run may not be
     reproducible: a wall-clock limit, or the safety net cutting in before the work limit."""
     work = float(solver.details.get("deterministic_work", np.nan))
@@ -188,7 +191,7 @@ def _limit_note(solver, deterministic: float | None, wall_s: float) -> tuple[dic
                        "queue under another load (the default deterministic limit reproduces "
                        "it)")
     if solver.status in ("FEASIBLE", "OPTIMAL") and work < 0.99 * deterministic \
-            and solver.wall_s >= 0.99 * wall_s:
+            and wall_s is not None and solver.wall_s >= 0.99 * wall_s:
         return limit, (f"CP-SAT stopped by the wall-clock safety net ({wall_s:g} s) after "
                        f"{work:.3g} of {deterministic:g} deterministic units: this queue may "
                        "not be reproduced by its seed (with --deterministic-time N, "

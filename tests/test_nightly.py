@@ -128,6 +128,21 @@ def test_replan_from_now_removes_observed(targets, table, plan, budget):
     assert "already observed" in " ".join(again.result.unscheduled["reason"])
 
 
+def test_a_work_limit_alone_has_no_wall_clock_net(targets, table, budget):
+    """``time_limit_s=None`` with ``deterministic_time``: CP-SAT's work units are the only
+    limit (as solve_cpsat takes it; docs/figures/moon_rule_lunation.py plans this way)."""
+    from skyaware_sched.nightly import solver_limits
+
+    assert solver_limits(None, 2.0) == (2.0, None)
+    assert solver_limits(7, 2.0) == (2.0, 7.0)
+    plan = plan_night(targets[:4], NIGHT, table=table, budget=budget, step=10 * u.min,
+                      time_limit_s=None, deterministic_time=1.0, seed=0, baselines=())
+    limit = plan.result.solver.details["limit"]
+    assert limit["deterministic"] == 1.0 and limit["wall_clock_s"] is None
+    assert limit["deterministic_used"] <= 1.0 + 1e-6
+    assert check_result(plan.result) == []
+
+
 def test_empty_target_list(table):
     plan = plan_night(demo_targets()[[]], NIGHT, table=table, step=10 * u.min,
                       time_limit_s=5, baselines=("greedy",))
