@@ -306,6 +306,7 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
         notes.append(f"re-planned from {now.isot[:16]} UTC")
 
     visits = _visits_tonight(targets)
+    least = np.asarray(getattr(targets, "min_visits", np.ones(len(visits))), dtype=int).copy()
     done_reason = {}
     if observed:
         names = list(np.asarray(targets.names))
@@ -315,6 +316,7 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                                  field="observed")
             i = names.index(name)
             visits[i] = max(0, visits[i] - int(count))
+            least[i] -= int(count)  # those observed count towards the night's min_visits
             if visits[i] == 0:
                 done_reason[name] = REASON_ALREADY_OBSERVED
         notes.append("removed already observed visits: " +
@@ -322,6 +324,7 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
     keep = visits > 0
     active = targets[np.flatnonzero(keep)]
     visits = visits[keep]
+    least = np.clip(least[keep], 1, visits)  # as the semester planner reads min_visits
     n_exp = np.broadcast_to(np.asarray(
         exposures_per_visit if exposures_per_visit is not None else
         getattr(active, "exposures_per_visit", 1), dtype=int), (len(active),))
@@ -345,7 +348,7 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
     problem = QueueProblem(
         start=slots[0], slot_s=float(u.Quantity(step, u.s).value), names=active.names,
         priority=active.priority, exptime_s=fc.exptime_s,
-        exposures_per_visit=n_exp, visits=visits,
+        exposures_per_visit=n_exp, visits=visits, min_visits=least,
         min_spacing_h=np.nan_to_num(active.min_separation_h, nan=0.0),
         observable=fc.observable,
         contamination_ms=np.where(fc.unsafe | fc.needs_measured_sky, np.inf, fc.total_ms),

@@ -13,13 +13,14 @@ from .greedy import greedy_visits, solve_greedy
 from .model import Prepared, prepare
 from .problem import Budget, Overheads, QueueProblem
 from .reasons import (REASON_CROWDED, REASON_FREE_UNUSED, REASON_LOST, REASON_NEVER_UP,
-                      REASON_NIGHT_FULL, REASON_NOT_FOUND, REASON_OVER_BUDGET, occupancy,
-                      unscheduled_reasons)
+                      REASON_NIGHT_FULL, REASON_NOT_FOUND, REASON_OVER_BUDGET,
+                      REASON_TOO_FEW, occupancy, unscheduled_reasons)
 from .result import QueueResult, SolverReport, build_result, metrics
 
 __all__ = ["Budget", "CompactModel", "Overheads", "Prepared", "QueueProblem", "QueueResult",
            "SolverReport", "REASON_LOST", "REASON_NEVER_UP", "REASON_NOT_FOUND",
-           "REASON_OVER_BUDGET", "REASON_NIGHT_FULL", "REASON_CROWDED", "REASON_FREE_UNUSED",
+           "REASON_OVER_BUDGET", "REASON_TOO_FEW", "REASON_NIGHT_FULL", "REASON_CROWDED",
+           "REASON_FREE_UNUSED",
            "occupancy", "unscheduled_reasons", "build_result", "check_result",
            "check_schedule", "greedy_visits", "lp_bound", "metrics", "prepare",
            "rescored", "rule_problem", "solve_astroplan", "solve_cpsat", "solve_greedy",

@@ -7,7 +7,8 @@ Variables ``0 <= x[t, v, s] <= 1`` for every allowed visit start s (no thinning)
 lead_in / lead_out = the relaxed overheads of model.Prepared: with slews, the least gap into
 each target at any time and what every gap out of it leaves beyond the next lead_in); for
 visits after the first, ``sum_{s' <= s} x[t, v, s'] <= sum_{s' <= s - spacing} x[t, v-1, s']``
-(visit v cannot start before visit v-1 plus its spacing). Every schedule valid for the problem
+(visit v cannot start before visit v-1 plus its spacing); ``sum_s x[t, 0, s] <=
+sum_s x[t, k-1, s]`` for ``min_visits[t] = k > 1``. Every schedule valid for the problem
 is feasible here, so the optimum is an upper bound on the priority sum of any valid schedule
 (at any stride); tests/test_queue_bounds.py checks it against brute force.
 """
@@ -69,6 +70,14 @@ def lp_bound(problem: QueueProblem, *, time_limit_s: float = 60.0) -> dict:
                 c.extend(use_cur.tolist() + use_prev.tolist())
                 vals.extend([1.0] * use_cur.size + [-1.0] * use_prev.size)
                 row += 1
+    for t in np.flatnonzero(problem.min_visits > 1):  # none, or min_visits: x[t,0] <= x[t,k-1]
+        first = np.flatnonzero((ct == t) & (cv == 0))
+        last = np.flatnonzero((ct == t) & (cv == int(problem.min_visits[t]) - 1))
+        if first.size:
+            r.extend([row] * (first.size + last.size))
+            c.extend(first.tolist() + last.tolist())
+            vals.extend([1.0] * first.size + [-1.0] * last.size)
+            row += 1
     if row:
         blocks.append(sp.csr_matrix((vals, (r, c)), shape=(row, n)))
     matrix = sp.vstack(blocks).tocsr()

@@ -87,6 +87,9 @@ def check_schedule(problem: QueueProblem, visits) -> list[str]:
         name = problem.names[t]
         if len(starts) > problem.visits[t]:
             errors.append(f"{name}: {len(starts)} visits, {problem.visits[t]} requested")
+        if len(starts) < problem.min_visits[t]:
+            errors.append(f"{name}: {len(starts)} visit(s), fewer than its min_visits "
+                          f"{problem.min_visits[t]}")
         starts = sorted(starts)
         for a, c in zip(starts, starts[1:]):
             if (c - a) * problem.slot_s < problem.min_spacing_h[t] * 3600.0 - TOL_S or c == a:

@@ -8,6 +8,7 @@ per visit whose start variable ranges over the visit's allowed starts.
   NoOverlap (model.Prepared: the acquisition with a fixed overhead, or with slews the least gap
   into and out of the target at any time; intervals of consecutive visits then never overlap);
 * ``p[t, v+1] => p[t, v]`` and ``s[t, v+1] >= s[t, v] + max(spacing, length + settle)``;
+  with ``min_visits[t] = k > 1``, ``p[t, 0] => p[t, k-1]`` (none, or at least k);
 * with slews and ``slews=True``, for every pair of visits of different targets that could
   follow one another closer than their gap needs: a literal "a before b",
   ``before and both present => s_b >= s_a + length_a + lead_out_a + lead_in_b`` (the order),
@@ -35,12 +36,14 @@ from .problem import QueueProblem
 class CompactModel:
     """The compact model of ``problem`` restricted to ``targets`` (None: all of them).
 
-    ``visits`` (dict target -> count) overrides the visits requested; ``fixed`` visits
-    [(target, start)] are present at that start (keys (target, -1 - i), no science): a window
-    of a schedule re-optimised between fixed neighbours (:mod:`.window`)."""
+    ``visits`` (dict target -> count) overrides the visits requested and ``least`` (dict
+    target -> (k, forced)) the problem's min_visits: with a visit of t present, at least k
+    are (all k if ``forced``); ``fixed`` visits [(target, start)] are present at that start
+    (keys (target, -1 - i), no science): a window of a schedule re-optimised between fixed
+    neighbours (:mod:`.window`)."""
 
     def __init__(self, problem: QueueProblem, prep: Prepared, cands, *, targets=None,
-                 slews: bool = True, visits=None, fixed=()):
+                 slews: bool = True, visits=None, least=None, fixed=()):
         self.problem, self.prep = problem, prep
         self.model = model = cp_model.CpModel()
         n_slots = problem.n_slots
@@ -64,6 +67,8 @@ class CompactModel:
             tie_table[useful] = np.rint(prep.tie[t, useful] * TIE_SCALE)
             acc = []
             count = int(problem.visits[t]) if visits is None else int(visits.get(t, 0))
+            k_least, forced = ((int(problem.min_visits[t]), False) if least is None
+                               else least.get(t, (1, False)))
             for v in range(count):
                 key = (t, v)
                 sv = model.new_int_var_from_domain(domain, f"s_{t}_{v}")
@@ -85,8 +90,16 @@ class CompactModel:
                     table = np.zeros(n_slots + 1, dtype=np.int64)
                     table[useful] = np.ceil(prep.accumulated[t, useful] * CONTAMINATION_SCALE)
                     acc.append(element_if_present(model, sv, p, table, f"acc_{t}_{v}"))
+                if v == k_least - 1 and forced:
+                    model.add(p == 1)  # (and so every earlier visit of t)
+                elif v == k_least - 1 and v > 0:
+                    model.add_implication(self.pres[(t, 0)], p)  # none, or min_visits
                 self.keys.append(key)
                 self.start[key], self.pres[key] = sv, p
+            if 0 < count < k_least and forced:
+                model.add_bool_or([])  # too few visits left to meet it: infeasible
+            elif 0 < count < k_least:
+                model.add(self.pres[(t, 0)] == 0)
             if cap is not None and acc:
                 model.add(sum(acc) <= int(np.floor(cap * CONTAMINATION_SCALE)))
         self.fixed, self.fixed_start = [], {}

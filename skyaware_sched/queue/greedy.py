@@ -3,16 +3,17 @@
 ``rule="priority"`` (default): targets in order of decreasing priority (ties: fewer allowed
 starts first, then input order); each visit of a target goes to a feasible start that keeps
 every visit already placed valid (overheads to its neighbours, spacing to the target's other
-visits, accumulated budget). ``placement="flush"`` (default) takes the start that leaves the
-least free time on its tighter side (flush against a placed visit or the grid edge, so the
-free time stays in few large pieces), then the lowest tie-break cost (lower contamination,
-lower airmass), then the earliest; ``placement="cheapest"`` takes the lowest cost first.
-Nothing already placed is ever moved.
+visits, accumulated budget), and a target that gets fewer than its ``min_visits`` gets none.
+``placement="flush"`` (default) takes the start that leaves the least free time on its
+tighter side (flush against a placed visit or the grid edge, so the free time stays in few
+large pieces), then the lowest tie-break cost (lower contamination, lower airmass), then the
+earliest; ``placement="cheapest"`` takes the lowest cost first. Nothing already placed is
+ever moved.
 
 ``rule="dispatch"`` (best next slot): a time-forward dispatcher. From the end of the last visit,
 take the target whose next visit can start soonest (ties: higher priority, then lower cost) and
 start it at its cheapest feasible slot within ``lookahead_slots`` of that earliest start; repeat
-until nothing fits.
+until nothing fits; then targets with fewer than their ``min_visits`` are taken out.
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ import time
 
 import numpy as np
 
-from .model import Prepared, candidate_starts, prepare
+from .model import Prepared, candidate_starts, prepare, short_targets
 from .problem import QueueProblem
 from .result import QueueResult, SolverReport, build_result
 
@@ -71,6 +72,10 @@ class _Timeline:
         self.starts.insert(i, s)
         self.items.insert(i, (s, t))
 
+    def remove(self, t: int, s: int):
+        i = self.items.index((s, t))
+        del self.starts[i], self.items[i]
+
 
 def _spacing_ok(starts_of_target: list[int], s: int, spacing: int) -> bool:
     return all(abs(s - o) >= max(spacing, 1) for o in starts_of_target)
@@ -101,6 +106,11 @@ def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: 
         placed[t].append(s)
         total[t] += prep.accumulated[t, s]
 
+    def unplace(t):
+        for s in placed[t]:
+            line.remove(t, s)
+        placed[t], total[t] = [], 0.0
+
     if rule == "priority":
         order = sorted(range(n), key=lambda t: (-problem.priority[t], cands[t].size, t))
         for t in order:
@@ -119,6 +129,8 @@ def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: 
                 else:
                     best = cf[np.lexsort((cf, costf))[0]]
                 place(t, int(best))
+            if len(placed[t]) < problem.min_visits[t]:
+                unplace(t)  # fewer than min_visits: the night would not count
     elif rule == "dispatch":
         now, last = 0, None
         horizon = problem.n_slots
@@ -148,6 +160,8 @@ def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: 
             _, t, s = best
             place(t, s)
             now, last = s + int(prep.visit_slots[t]), t
+        for t in short_targets(problem, [(t, s) for t in placed for s in placed[t]]):
+            unplace(t)  # (a shorter gap is never needed where a visit is taken out)
     else:
         raise ValueError(f"unknown greedy rule {rule!r}")
     return sorted(((t, s) for t in placed for s in placed[t]), key=lambda v: v[1])

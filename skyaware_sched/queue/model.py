@@ -225,3 +225,11 @@ def gap_violations(prep: Prepared, visits) -> list[int]:
         if sb - (sa + int(prep.visit_slots[a])) < prep.gap(a, b, sb):
             bad.append(k)
     return bad
+
+
+def short_targets(problem: QueueProblem, visits) -> set[int]:
+    """Targets of visits [(target, start)] with fewer visits than their ``min_visits``."""
+    count: dict[int, int] = {}
+    for t, _ in visits:
+        count[int(t)] = count.get(int(t), 0) + 1
+    return {t for t, k in count.items() if k < int(problem.min_visits[t])}

@@ -176,6 +176,8 @@ class QueueProblem:
         (TTP-style objective, Handley et al. 2024).
     exptime_s : exposure time of one exposure (s).
     exposures_per_visit, visits : ints >= 1 (visits = visits requested in the night).
+    min_visits : ints in [1, visits] (default 1): a target gets no visit or at least this
+        many in the night (KPF-CC's ``n_intra_min``: fewer and the night does not count).
     min_spacing_h : minimum time between the starts of consecutive visits of a target (h).
     coords : SkyCoord (n,) or None; needed only for slews when ``alt_deg``/``az_deg`` are not
         given (with ``location``).
@@ -207,6 +209,7 @@ class QueueProblem:
     location: object | None = None
     budget: Budget = field(default_factory=Budget)
     overheads: Overheads = field(default_factory=Overheads)
+    min_visits: np.ndarray | int = 1
 
     def __post_init__(self):
         self.start = Time(self.start).utc
@@ -228,6 +231,12 @@ class QueueProblem:
         self.visits = _as_1d(self.visits, n, "visits", int)
         if n and (self.exposures_per_visit.min() < 1 or self.visits.min() < 1):
             raise InputError("exposures_per_visit and visits must be >= 1", field="visits")
+        self.min_visits = _as_1d(self.min_visits, n, "min_visits", int)
+        if n and not np.all((self.min_visits >= 1) & (self.min_visits <= self.visits)):
+            bad = int(np.flatnonzero((self.min_visits < 1)
+                                     | (self.min_visits > self.visits))[0])
+            raise InputError(f"{self.names[bad]}: min_visits {self.min_visits[bad]} not in "
+                             f"[1, visits = {self.visits[bad]}]", field="min_visits")
         self.min_spacing_h = _as_1d(self.min_spacing_h, n, "min_spacing_h")
         if n and not np.all(self.min_spacing_h >= 0):
             raise InputError("min_spacing_h must be >= 0", field="min_spacing_h")
@@ -364,7 +373,8 @@ class QueueProblem:
             start=self.start, names=self.names[idx], priority=self.priority[idx],
             exptime_s=self.exptime_s[idx], observable=self.observable[idx], slot_s=self.slot_s,
             exposures_per_visit=self.exposures_per_visit[idx], visits=self.visits[idx],
-            min_spacing_h=self.min_spacing_h[idx], contamination_ms=pick(self.contamination_ms),
+            min_visits=self.min_visits[idx], min_spacing_h=self.min_spacing_h[idx],
+            contamination_ms=pick(self.contamination_ms),
             airmass=pick(self.airmass), coords=None if self.coords is None else self.coords[idx],
             alt_deg=pick(self.alt_deg), az_deg=pick(self.az_deg), location=self.location,
             budget=self.budget, overheads=self.overheads)
@@ -382,7 +392,9 @@ class QueueProblem:
         """Build a problem from a tidy forecast DataFrame, one row per (target, slot).
 
         ``targets`` is a TargetList-like object (``names``, ``priority``, ``exptime_s``,
-        ``visits``, ``min_separation_h``, optional ``exposures_per_visit`` and ``coords``) or a
+        ``visits``, ``min_separation_h``, optional ``exposures_per_visit``, ``min_visits``
+        (0 = 1; above ``visits`` = ``visits``, as the semester planner reads it) and
+        ``coords``) or a
         DataFrame with those columns. ``frame`` needs ``target`` (a name in targets),
         ``slot`` (int index from 0) or ``start_utc`` (ISO / Time, then ``start`` defaults to the
         earliest), ``observable`` (bool), and optionally ``total_ms`` (contamination error),
@@ -462,13 +474,16 @@ class QueueProblem:
         if frame_exptime is not None:  # the exposure time the forecast predicted for wins
             exptime = (frame_exptime if exptime is None else
                        np.where(np.isfinite(frame_exptime), frame_exptime, exptime))
+        visits = np.broadcast_to(np.asarray(col(targets, "visits", 1), dtype=int),
+                                 (len(names),))
+        least = np.clip(np.asarray(col(targets, "min_visits", 1), dtype=int), 1, visits)
         contamination = grid(contamination_column, np.nan)
         if contamination is not None and "unsafe" in frame:
             unsafe = grid("unsafe", False, bool)
             contamination[unsafe] = np.inf  # outside the tables' valid regime: never under budget
         return cls(start=start, names=names, priority=col(targets, "priority"),
                    exptime_s=exptime, observable=observable, slot_s=slot_s,
-                   exposures_per_visit=epv, visits=col(targets, "visits", 1),
+                   exposures_per_visit=epv, visits=visits, min_visits=least,
                    min_spacing_h=np.nan_to_num(np.asarray(col(targets, "min_separation_h", 0.0),
                                                           dtype=float), nan=0.0),
                    contamination_ms=contamination,

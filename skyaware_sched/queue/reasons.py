@@ -5,6 +5,7 @@ From the problem's arrays alone (docs/queue.md, "Reasons"), in this order:
 1. never observable for a whole visit (altitude, airmass, twilight or Moon limits:
    the caller, who knows which, can say more: :mod:`skyaware_sched.nightly`);
 2. never under the budget at any time a whole visit is observable;
+   then: fewer allowed starts, spaced as the visits must be, than its ``min_visits``;
 3. a window it could use is free in the final schedule (its overhead included): "not
    placed before the time limit" when the solver stopped short of proving optimality,
    else the constraint that kept it out (spacing, slews, the accumulated budget);
@@ -23,12 +24,14 @@ import numpy as np
 
 from .problem import QueueProblem
 
-__all__ = ["REASON_NEVER_UP", "REASON_OVER_BUDGET", "REASON_LOST", "REASON_NOT_FOUND",
-           "REASON_NIGHT_FULL", "REASON_CROWDED", "REASON_FREE_UNUSED", "occupancy",
-           "unscheduled_reasons"]
+__all__ = ["REASON_NEVER_UP", "REASON_OVER_BUDGET", "REASON_TOO_FEW", "REASON_LOST",
+           "REASON_NOT_FOUND", "REASON_NIGHT_FULL", "REASON_CROWDED", "REASON_FREE_UNUSED",
+           "occupancy", "unscheduled_reasons"]
 
 REASON_NEVER_UP = "never observable for a whole visit (altitude, airmass, twilight or Moon)"
 REASON_OVER_BUDGET = "never under budget at any time it is up"
+REASON_TOO_FEW = ("fewer than its min_visits visits fit in the night (its windows under "
+                  "budget, with the spacing between visits)")
 REASON_LOST = "lost to higher priorities"
 REASON_NOT_FOUND = "not placed before the time limit (solution not proven optimal)"
 REASON_NIGHT_FULL = ("night full: no gap left long enough for its overhead and visit "
@@ -89,6 +92,8 @@ def unscheduled_reasons(problem: QueueProblem, visits, status: str) -> list[str]
             out.append(REASON_NEVER_UP)
         elif not allowed[t].any():
             out.append(REASON_OVER_BUDGET)
+        elif _most_visits(problem, t, allowed[t]) < problem.min_visits[t]:
+            out.append(REASON_TOO_FEW)
         else:
             out.append(_contested_reason(problem, t, allowed[t], occupied, owner, status,
                                          largest_gap, lead))
@@ -120,6 +125,20 @@ def _contested_reason(problem, t, allowed, occupied, owner, status, largest_gap,
     if (best >= problem.priority[t]).all():
         return REASON_LOST
     return REASON_CROWDED
+
+
+def _most_visits(problem: QueueProblem, t: int, allowed: np.ndarray) -> int:
+    """The most visits of t the allowed starts hold, each the spacing (and the visit with its
+    settle) after the one before: taking the earliest start each time is optimal."""
+    need = max(int(problem.spacing_slots[t]), int(problem.visit_slots[t]) + problem.lead_slots,
+               1)
+    count, last = 0, None
+    for s in np.flatnonzero(allowed):
+        if last is None or s >= last + need:
+            count, last = count + 1, s
+            if count >= problem.min_visits[t]:
+                break
+    return count
 
 
 def _largest_gap(occupied: np.ndarray) -> int:

@@ -13,7 +13,8 @@ slews): it keeps them in their order, left-compresses them and drops the visits 
 fit; then, until no move improves, it inserts unscheduled visits (highest priority first, at
 the feasible position that delays the rest least), swaps a scheduled visit for an unscheduled
 one of more value, and exchanges neighbours when that ends them earlier (room for later
-insertions). Every step keeps the schedule valid.
+insertions). Every step keeps the schedule valid, min_visits included (a target gets none of
+its visits unless that many fit).
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ class Sequencer:
         self.spacing = [max(int(prep.spacing_slots[t]), self.dur[t] + prep.gap(t, t, 0), 1)
                         for t in range(n)]
         self.visits = [int(v) for v in problem.visits]
+        self.least = [int(v) for v in problem.min_visits]
         self.value = prep.value
         self.gt = prep.gap_table
         self.max_gap = int(prep.max_gap)
@@ -109,15 +111,20 @@ class Sequencer:
 
 def compress(sq: Sequencer, visits):
     """(seq, starts): the visits in time order, left-compressed, dropping each visit that no
-    longer fits (or breaks the accumulated budget)."""
-    seq, starts = [], []
-    for t, _ in sorted(visits, key=lambda v: v[1]):
-        if seq.count(t) >= sq.visits[t]:
-            continue
-        trial = sq.timed(seq + [t], starts, len(seq))
-        if trial is not None and sq.within_cap(seq + [t], trial):
-            seq, starts = seq + [t], trial
-    return seq, starts
+    longer fits (or breaks the accumulated budget), then every visit of a target left with
+    fewer than its min_visits (and compressing again)."""
+    while True:
+        seq, starts = [], []
+        for t, _ in sorted(visits, key=lambda v: v[1]):
+            if seq.count(t) >= sq.visits[t]:
+                continue
+            trial = sq.timed(seq + [t], starts, len(seq))
+            if trial is not None and sq.within_cap(seq + [t], trial):
+                seq, starts = seq + [t], trial
+        short = {t for t in seq if sq.least[t] > 1 and seq.count(t) < sq.least[t]}
+        if not short:
+            return seq, starts
+        visits = [(t, s) for t, s in zip(seq, starts) if t not in short]
 
 
 def _insertion(sq: Sequencer, seq, starts, t):
@@ -150,12 +157,15 @@ def _insert_all(sq, seq, starts, targets):
     """Insert visits of ``targets`` (in that order, as many as fit) at their least-delaying
     feasible positions. Returns (seq, starts)."""
     for t in targets:
+        before = seq, starts
         while seq.count(t) < sq.visits[t]:
             best = _insertion(sq, seq, starts, t)
             if best is None:
                 break
             _, k, starts = best
             seq = seq[:k] + [t] + seq[k:]
+        if seq.count(t) < sq.least[t]:
+            seq, starts = before  # fewer than min_visits fit: none
     return seq, starts
 
 
@@ -177,12 +187,14 @@ def _exchange_neighbours(sq, seq, starts):
 def _swap_in(sq, seq, starts, order, priority):
     """Replace a scheduled visit by an unscheduled one of more value, wherever one fits."""
     for t in order:
-        if seq.count(t) >= sq.visits[t] or not sq.cands[t]:
+        if seq.count(t) >= sq.visits[t] or not sq.cands[t] or seq.count(t) + 1 < sq.least[t]:
             continue
         c = sq.cands[t]
         for j in sorted(range(len(seq)), key=lambda j: priority[seq[j]]):
             if priority[seq[j]] >= priority[t]:
                 break
+            if sq.least[seq[j]] > 1 and 0 < seq.count(seq[j]) - 1 < sq.least[seq[j]]:
+                continue  # its target would keep fewer than min_visits
             s_j = starts[j]
             if c[-1] < s_j - 3 * sq.dur[t] or c[0] > s_j + 3 * sq.dur[seq[j]]:
                 continue

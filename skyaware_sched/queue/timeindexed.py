@@ -64,6 +64,8 @@ def solve_time_indexed(problem: QueueProblem, prep: Prepared, *, time_limit_s, n
                 model.add_implication(p, presence[(t, v - 1)])
                 gap = max(int(prep.spacing_slots[t]), dur + lead, 1)
                 model.add(start_expr[(t, v)] >= start_expr[(t, v - 1)] + gap).only_enforce_if(p)
+            if v > 0 and v == int(problem.min_visits[t]) - 1:  # none, or min_visits
+                model.add_implication(presence[(t, 0)], p)
             if cap is not None:
                 acc = np.ceil(prep.accumulated[t, c] * CONTAMINATION_SCALE).astype(np.int64)
                 acc_terms.append(cp_model.LinearExpr.weighted_sum(lits, [int(a) for a in acc]))

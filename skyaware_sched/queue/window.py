@@ -6,9 +6,9 @@ others fixed, and lets CP-SAT choose the window's visits afresh from every targe
 allowed start there (the exact compact model, :class:`.compact.CompactModel`, on these
 targets, with the last visit before and the first visit after the window as fixed
 neighbours, so the slews into and out of the window are exact). A target's visits outside the
-window count against its request and keep their spacing. The subproblem is small (a few
-visits, tens of targets) and CP-SAT usually proves it in well under a second; the step keeps
-its result only if it is worth more. Windows overlap by half and sweep the night again while
+window count against its request and its min_visits, and keep their spacing. The subproblem
+is small (a few visits, tens of targets) and CP-SAT usually proves it in well under a second;
+the step keeps its result only if it is worth more. Windows overlap by half and sweep the night again while
 time is left; a sweep that improves nothing moves on to a larger neighbourhood (:data:`WINDOWS`),
 and the last one ends the search (:func:`window_search`).
 """
@@ -78,10 +78,13 @@ def window_step(problem: QueueProblem, prep: Prepared, cands, visits, lo: int, h
     after = [v for v in outside if v[1] >= hi]
     left = before[-1][1] + int(prep.visit_slots[before[-1][0]]) if before else 0
     right = after[0][1] if after else problem.n_slots
-    count, free = {}, {}
+    count, free, least = {}, {}, {}
     for t in range(problem.n_targets):
         others = [s for u, s in outside if u == t]
         room = int(problem.visits[t]) - len(others)
+        short = int(problem.min_visits[t]) - len(others)  # min_visits still to be met here
+        if short > 1 or (short > 0 and others):
+            least[t] = (short, bool(others))  # with visits outside, the window must add them
         c = cands[t]
         if room <= 0 or c.size == 0:
             continue
@@ -108,7 +111,8 @@ def window_step(problem: QueueProblem, prep: Prepared, cands, visits, lo: int, h
     for t, c in free.items():
         sub[t] = c
     fixed = [v for v in (before[-1:] + after[:1])]
-    model = CompactModel(problem, prep, sub, targets=set(free), visits=count, fixed=fixed)
+    model = CompactModel(problem, prep, sub, targets=set(free), visits=count, least=least,
+                         fixed=fixed)
     current = science_units(prep, inside)
     model.model.add(model.science >= current)
     model.maximise_science()
