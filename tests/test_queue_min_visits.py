@@ -21,7 +21,8 @@ from skyaware_sched.errors import InputError
 from skyaware_sched.queue import (REASON_TOO_FEW, Budget, Overheads, QueueProblem,
                                   check_result, check_schedule, greedy_visits, lp_bound,
                                   prepare, solve_cpsat, unscheduled_reasons)
-from skyaware_sched.queue.testing import real_night_problem, visible_random_sky
+from skyaware_sched.queue.testing import (night_excerpt, real_night_problem,
+                                          visible_random_sky)
 
 SLOW = Overheads(slew_rate_az_deg_s=0.08, slew_rate_alt_deg_s=0.05, settle_s=120.0)
 FIXED = Overheads.fixed(300.0)
@@ -38,15 +39,7 @@ def two_visit_night(seed, overheads, n=5):
         exptime_s=rng.choice([1200.0, 1500.0, 1800.0], 3 * n), slot_s=300.0, visits=2,
         min_spacing_h=1.0, overheads=overheads, contamination_seed=seed,
         budget=Budget(per_exposure_ms=0.3))
-    first = 24
-    keep = slice(first, first + 36)
-    best = np.argsort(-problem.observable[:, keep].sum(axis=1), kind="stable")[:n]
-    problem = problem.subset(np.sort(best))
-    problem.observable = problem.observable[:, keep].copy()
-    for name in ("contamination_ms", "airmass", "alt_deg", "az_deg"):
-        setattr(problem, name, getattr(problem, name)[:, keep].copy())
-    problem.start = problem.slot_time(first)
-    problem.coords = None  # the checker then uses the same alt/az arrays as the brute force
+    problem = night_excerpt(problem, 24, 36, n)  # 3 h from 2 h after the night starts
     problem.min_visits = np.where(np.arange(n) % 2 == 0, 2, 1)
     return problem
 

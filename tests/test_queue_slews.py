@@ -18,7 +18,8 @@ import pytest
 import skyaware_sched  # noqa: F401  (offline astropy)
 from skyaware_sched.queue import (Budget, Overheads, check_result, lp_bound, solve_cpsat,
                                   solve_greedy)
-from skyaware_sched.queue.testing import real_night_problem, visible_random_sky
+from skyaware_sched.queue.testing import (night_excerpt, real_night_problem,
+                                          visible_random_sky)
 
 SLOW = Overheads(slew_rate_az_deg_s=0.08, slew_rate_alt_deg_s=0.05, settle_s=120.0)
 SLOW_WRAP = Overheads(slew_rate_az_deg_s=0.1, slew_rate_alt_deg_s=0.1, settle_s=60.0,
@@ -36,16 +37,7 @@ def small_night(seed, overheads, n=7):
         priority=rng.integers(1, 6, 3 * n).astype(float),
         exptime_s=rng.choice([1200.0, 1800.0, 2400.0], 3 * n), slot_s=300.0,
         overheads=overheads, contamination_seed=seed, budget=Budget(per_exposure_ms=0.3))
-    first = 24  # 3 h from 2 h after the start of the night: the brute force stays small
-    keep = slice(first, first + 36)
-    best = np.argsort(-problem.observable[:, keep].sum(axis=1), kind="stable")[:n]
-    problem = problem.subset(np.sort(best))
-    problem.observable = problem.observable[:, keep].copy()
-    for name in ("contamination_ms", "airmass", "alt_deg", "az_deg"):
-        setattr(problem, name, getattr(problem, name)[:, keep].copy())
-    problem.start = problem.slot_time(first)
-    problem.coords = None  # the checker then uses the same alt/az arrays as the brute force
-    return problem
+    return night_excerpt(problem, 24, 36, n)  # 3 h from 2 h after the night starts
 
 
 def _slew_s(problem, a, b, slot):

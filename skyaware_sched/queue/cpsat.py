@@ -151,42 +151,13 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     science_end = 1.0 - tie_break_share
     if problem.overheads.sequence_dependent:
         visits, objective, bound, status, final, phase = _science_with_slews(
-            problem, prep, cands, greedy, clock, run, details, science_end=science_end,
+            problem, prep, cands, greedy, clock, run, science_end=science_end,
             bound_share=bound_share, kernel_rounds=kernel_rounds, kernel_share=kernel_share,
             subsolvers=subsolvers, hint=hint)
     else:
-        final = CompactModel(problem, prep, cands)
-        final.maximise_science()
-        if hint:  # (the greedy schedule: hinted with it improved, the proofs took 2-4x longer)
-            final.hint(greedy)
-        # the exact model for most of the time; unproven, windows, then the model again
-        wall, det = clock.until(clock.split(science_end, _FIXED_MODEL_SHARE))
-        solver, code, visits = final.solve(time_limit_s=wall, deterministic_time=det,
-                                           subsolvers=subsolvers, **run)
-        clock.charge(solver)
-        status = solver.status_name(code)
-        objective, bound = _objective_and_bound(solver, visits)
-        windows = []
-        if visits is not None and code != cp_model.OPTIMAL:  # local search, windows, proof
-            visits = max((visits, improve(problem, prep, visits, cands=cands)),
-                         key=lambda v: science_units(prep, v))
-            visits, proven = _window_search(problem, prep, cands, visits, bound, clock, run,
-                                            windows, science_end=science_end)
-            if not proven and clock.left(science_end):  # time left: prove from the best
-                final.hint(visits)
-                wall, det = clock.until(science_end)
-                solver, code, found = final.solve(time_limit_s=wall, deterministic_time=det,
-                                                  subsolvers=subsolvers, **run)
-                clock.charge(solver)
-                if found is not None:
-                    bound = min(bound, float(solver.best_objective_bound))
-                    if science_units(prep, found) > science_units(prep, visits):
-                        visits = found
-            objective = float(science_units(prep, visits))
-            status = "OPTIMAL" if objective >= _whole(bound) else status
-        phase = {"phase1_s": clock.elapsed(), "windows": windows}
-        details.update(visit_nodes=len(final.keys), slew_pairs=0,
-                       candidates=int(sum(final.useful[t].size for t, _ in final.keys)))
+        visits, objective, bound, status, final, phase = _science_fixed(
+            problem, prep, cands, greedy, clock, run, science_end=science_end,
+            subsolvers=subsolvers, hint=hint)
     details.update(phase)
     details["phase1_s"] = phase["phase1_s"]
     if visits is None:
@@ -210,7 +181,7 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     return result
 
 
-def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, science_end,
+def _science_with_slews(problem, prep, cands, greedy, clock, run, *, science_end,
                         bound_share, kernel_rounds, kernel_share, subsolvers, hint):
     """Phase 1 with sequence-dependent slews: the relaxation's bound, then the kernel search
     on the exact model. Returns (visits, objective, bound, status, final model, phase times)."""
@@ -257,6 +228,44 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, details, *, sc
                  candidates=int(sum(final.useful[t].size for t, _ in final.keys)))
     status = "OPTIMAL" if objective >= _whole(bound) else "FEASIBLE"
     return best, objective, float(_whole(bound)), status, final, phase
+
+
+def _science_fixed(problem, prep, cands, greedy, clock, run, *, science_end, subsolvers, hint):
+    """Phase 1 with a fixed overhead: the exact model for most of the time; unproven, the local
+    search and the window search, then the model again from the best schedule. Returns
+    (visits, objective, bound, status, final model, phase times)."""
+    final = CompactModel(problem, prep, cands)
+    final.maximise_science()
+    if hint:  # (the greedy schedule: hinted with it improved, the proofs took 2-4x longer)
+        final.hint(greedy)
+    wall, det = clock.until(clock.split(science_end, _FIXED_MODEL_SHARE))
+    solver, code, visits = final.solve(time_limit_s=wall, deterministic_time=det,
+                                       subsolvers=subsolvers, **run)
+    clock.charge(solver)
+    status = solver.status_name(code)
+    objective, bound = _objective_and_bound(solver, visits)
+    windows = []
+    if visits is not None and code != cp_model.OPTIMAL:  # local search, windows, proof
+        visits = max((visits, improve(problem, prep, visits, cands=cands)),
+                     key=lambda v: science_units(prep, v))
+        visits, proven = _window_search(problem, prep, cands, visits, bound, clock, run,
+                                        windows, science_end=science_end)
+        if not proven and clock.left(science_end):  # time left: prove from the best
+            final.hint(visits)
+            wall, det = clock.until(science_end)
+            solver, code, found = final.solve(time_limit_s=wall, deterministic_time=det,
+                                              subsolvers=subsolvers, **run)
+            clock.charge(solver)
+            if found is not None:
+                bound = min(bound, float(solver.best_objective_bound))
+                if science_units(prep, found) > science_units(prep, visits):
+                    visits = found
+        objective = float(science_units(prep, visits))
+        status = "OPTIMAL" if objective >= _whole(bound) else status
+    phase = {"phase1_s": clock.elapsed(), "windows": windows, "visit_nodes": len(final.keys),
+             "slew_pairs": 0,
+             "candidates": int(sum(final.useful[t].size for t, _ in final.keys))}
+    return visits, objective, bound, status, final, phase
 
 
 class _KernelSearch:

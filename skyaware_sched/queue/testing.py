@@ -196,3 +196,19 @@ def program_targets(seed: int = 2027, night: str = "2027-04-18", n_faint: int = 
     table = pd.concat([rows, faint], ignore_index=True)
     text = table.astype(str).replace({"nan": ""})
     return build_targets(text, {}, f"program drawn with seed {seed}")
+
+
+def night_excerpt(problem: QueueProblem, first: int, n_slots: int, n: int) -> QueueProblem:
+    """Slots [first, first + n_slots) of a night for the n targets observable longest then
+    (ties: input order): a night small enough for a brute force. ``coords`` is dropped, so the
+    checker uses the same alt/az arrays as the brute force."""
+    keep = slice(first, first + n_slots)
+    best = np.argsort(-problem.observable[:, keep].sum(axis=1), kind="stable")[:n]
+    out = problem.subset(np.sort(best))
+    out.observable = out.observable[:, keep].copy()
+    for name in ("contamination_ms", "airmass", "alt_deg", "az_deg"):
+        if getattr(out, name) is not None:
+            setattr(out, name, getattr(out, name)[:, keep].copy())
+    out.start = out.slot_time(first)
+    out.coords = None
+    return out
