@@ -644,6 +644,13 @@ def build_targets(raw: pd.DataFrame, units: dict, file: str, *,
     table["rv_known"] = np.isfinite(table["rv_kms"].to_numpy(dtype=float))
     for key in ("exposures_per_visit", "visits", "min_visits"):
         table[key] = table[key].astype(int)
+    above = table["min_visits"] > table["visits"]
+    if above.any():  # the planners read it as visits (that many or none); say so
+        names = table["name"][above].tolist()
+        notes.append(_warn(f"{file}: {label('min_visits')} above {label('visits')} in "
+                           f"{len(names)} row(s), read as {label('visits')} (that many visits "
+                           "in a night or none): " + ", ".join(names[:10])
+                           + (" ..." if len(names) > 10 else "")))
     order = [c for c in TABLE_COLUMNS if c in table.columns]
     table = table[order + [c for c in table.columns if c not in order]]
     keep = [i - 1 for i in rows]

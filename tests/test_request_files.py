@@ -258,3 +258,15 @@ def test_cli_prints_a_file_warning_as_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.strip() == (f"skyaware-sched: warning: {p}: columns not interpreted (kept as "
                            "they are): Observing Notes")
+
+
+def test_n_intra_min_above_n_intra_max_is_said(tmp_path):
+    """n_intra_min above n_intra_max: a warning names the row; the planners read it as
+    n_intra_max (that many visits or none)."""
+    p = kpfcc_request(tmp_path)
+    p.write_text(p.read_text().replace("600,3,20,3,2,1,2.0,", "600,3,20,3,2,3,2.0,"))
+    with pytest.warns(TargetFileWarning, match=r"n_intra_min above n_intra_max in 1 row\(s\), "
+                      r"read as n_intra_max .*HD 4628 \[U001\]"):
+        t = read_targets(p)
+    assert t.min_visits.tolist()[:2] == [3, 1]
+    assert any("n_intra_min above n_intra_max" in n for n in t.notes)
