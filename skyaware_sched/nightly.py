@@ -305,22 +305,8 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                              field="now")
         notes.append(f"re-planned from {now.isot[:16]} UTC")
 
-    visits = _visits_tonight(targets)
-    least = np.asarray(getattr(targets, "min_visits", np.ones(len(visits))), dtype=int).copy()
-    done_reason = {}
-    if observed:
-        names = list(np.asarray(targets.names))
-        for name, count in dict(observed).items():
-            if name not in names:
-                raise InputError(f"observed target {name!r} is not in the target list",
-                                 field="observed")
-            i = names.index(name)
-            visits[i] = max(0, visits[i] - int(count))
-            least[i] -= int(count)  # those observed count towards the night's min_visits
-            if visits[i] == 0:
-                done_reason[name] = REASON_ALREADY_OBSERVED
-        notes.append("removed already observed visits: " +
-                     ", ".join(f"{k} x{v}" for k, v in dict(observed).items()))
+    visits, least, done_reason, observed_notes = _requests_tonight(targets, observed)
+    notes += observed_notes
     keep = visits > 0
     active = targets[np.flatnonzero(keep)]
     visits = visits[keep]
@@ -338,13 +324,8 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                             table=table)
     forecast_s = time.perf_counter() - t0
     notes += _sky_notes(fc) + list(fc.notes)
-    acquisition_s = inst.acquisition_s if acquisition_s is None else acquisition_s
-    overheads = Overheads.from_instrument(inst) if slews else \
-        Overheads.fixed(acquisition_s=acquisition_s, readout_s=inst.readout_s)
-    before = (f"slews ({overheads.slew_rate_az_deg_s:g}/{overheads.slew_rate_alt_deg_s:g} "
-              f"deg/s) + {overheads.settle_s:g} s settle" if slews else f"{acquisition_s:g} s")
-    notes.append(f"overheads: {before} before each visit, {inst.readout_s:g} s readout after "
-                 "each exposure")
+    overheads, note = _overheads(inst, slews, acquisition_s)
+    notes.append(note)
     problem = QueueProblem(
         start=slots[0], slot_s=float(u.Quantity(step, u.s).value), names=active.names,
         priority=active.priority, exptime_s=fc.exptime_s,
@@ -365,27 +346,13 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
         notes.append(note)
     rule, gained = None, {}
     if moon_rule:
-        rule_obs = moon_rule_observable(fc, problem.exposure_slots, MOON_RULE_SEPARATION_DEG)
-        rule = rescored(problem, solve_cpsat(rule_problem(problem, rule_obs), **solve))
-        rule.solver.method = "moon-rule cp-sat"
-        gained = wins(result, rule, rule_obs)
-        rule_note = _limit_note(rule.solver, deterministic, wall_s)[1]
-        if rule_note:
-            notes.append(f"Moon-rule baseline: {rule_note}")
-    done = {}
-    if "greedy" in baselines:
-        done["greedy"] = solve_greedy(problem)
-    if "astroplan" in baselines and len(active) > ASTROPLAN_MAX_TARGETS:
-        notes.append(f"astroplan baseline skipped: {len(active)} targets > "
-                     f"{ASTROPLAN_MAX_TARGETS} (its PriorityScheduler takes minutes at this "
-                     "size)")
-    elif "astroplan" in baselines:
-        done["astroplan"] = solve_astroplan(
-            problem, site.observer(), constraints=standard_constraints(
-                min_altitude_deg=limits.min_altitude_deg or site.min_altitude_deg,
-                max_airmass=limits.max_airmass or 100.0,
-                max_solar_altitude_deg=limits.sun_max_altitude_deg,
-                min_moon_separation_deg=ASTROPLAN_MOON_SEPARATION_DEG))
+        rule, gained, note = _moon_rule_baseline(problem, fc, result, solve, deterministic,
+                                                 wall_s)
+        if note:
+            notes.append(note)
+    done, note = _baselines(problem, baselines, site, limits)
+    if note:
+        notes.append(note)
     precise = target_reasons(fc, limits, site)
     for res in [result, *done.values()] + ([rule] if rule is not None else []):
         _refine_reasons(res, precise)
@@ -396,6 +363,71 @@ def plan_night(targets, night, *, site=None, instrument: str = "neid-hr",
                      budget_ms=budget_ms, forecast=fc, problem=problem, result=result,
                      baselines=done, notes=notes, forecast_s=forecast_s, moon_rule=rule,
                      wins=gained)
+
+
+def _requests_tonight(targets, observed):
+    """(visits, min_visits, {name: reason}, notes) per target of ``targets`` for tonight:
+    the visits asked for (:func:`_visits_tonight`) less those ``observed`` ({name: count})
+    already done tonight, which also count towards min_visits."""
+    visits = _visits_tonight(targets)
+    least = np.asarray(getattr(targets, "min_visits", np.ones(len(visits))), dtype=int).copy()
+    done_reason, notes = {}, []
+    if observed:
+        names = list(np.asarray(targets.names))
+        for name, count in dict(observed).items():
+            if name not in names:
+                raise InputError(f"observed target {name!r} is not in the target list",
+                                 field="observed")
+            i = names.index(name)
+            visits[i] = max(0, visits[i] - int(count))
+            least[i] -= int(count)
+            if visits[i] == 0:
+                done_reason[name] = REASON_ALREADY_OBSERVED
+        notes.append("removed already observed visits: " +
+                     ", ".join(f"{k} x{v}" for k, v in dict(observed).items()))
+    return visits, least, done_reason, notes
+
+
+def _overheads(inst, slews: bool, acquisition_s):
+    """(Overheads, note): the instrument's slews, or a fixed acquisition (default the
+    instrument's) before each visit; its readout after each exposure."""
+    acquisition_s = inst.acquisition_s if acquisition_s is None else acquisition_s
+    overheads = Overheads.from_instrument(inst) if slews else \
+        Overheads.fixed(acquisition_s=acquisition_s, readout_s=inst.readout_s)
+    before = (f"slews ({overheads.slew_rate_az_deg_s:g}/{overheads.slew_rate_alt_deg_s:g} "
+              f"deg/s) + {overheads.settle_s:g} s settle" if slews else f"{acquisition_s:g} s")
+    return overheads, (f"overheads: {before} before each visit, {inst.readout_s:g} s readout "
+                       "after each exposure")
+
+
+def _moon_rule_baseline(problem, fc, result, solve: dict, deterministic, wall_s):
+    """(rule result, wins, note or ''): the same CP-SAT on the night as the usual Moon rule
+    sees it, scored with the forecast, and what ours wins against it."""
+    rule_obs = moon_rule_observable(fc, problem.exposure_slots, MOON_RULE_SEPARATION_DEG)
+    rule = rescored(problem, solve_cpsat(rule_problem(problem, rule_obs), **solve))
+    rule.solver.method = "moon-rule cp-sat"
+    note = _limit_note(rule.solver, deterministic, wall_s)[1]
+    return rule, wins(result, rule, rule_obs), (f"Moon-rule baseline: {note}" if note else "")
+
+
+def _baselines(problem, baselines, site, limits):
+    """({name: result}, note or ''): the greedy and astroplan baselines asked for (astroplan
+    skipped, said in the note, above ASTROPLAN_MAX_TARGETS targets)."""
+    done = {}
+    if "greedy" in baselines:
+        done["greedy"] = solve_greedy(problem)
+    if "astroplan" in baselines and problem.n_targets > ASTROPLAN_MAX_TARGETS:
+        return done, (f"astroplan baseline skipped: {problem.n_targets} targets > "
+                      f"{ASTROPLAN_MAX_TARGETS} (its PriorityScheduler takes minutes at this "
+                      "size)")
+    if "astroplan" in baselines:
+        done["astroplan"] = solve_astroplan(
+            problem, site.observer(), constraints=standard_constraints(
+                min_altitude_deg=limits.min_altitude_deg or site.min_altitude_deg,
+                max_airmass=limits.max_airmass or 100.0,
+                max_solar_altitude_deg=limits.sun_max_altitude_deg,
+                min_moon_separation_deg=ASTROPLAN_MOON_SEPARATION_DEG))
+    return done, ""
 
 
 def moon_rule_observable(fc: Forecast, exposure_slots, separation_deg: float) -> np.ndarray:
