@@ -350,6 +350,17 @@ def test_from_frame_maps_forecast_rows():
     expected.contamination_ms = problem.contamination_ms.copy()
     expected.contamination_ms[t_u, s_u] = np.inf
     assert np.array_equal(rebuilt.visit_start_ok(), expected.visit_start_ok())
+    # rows dated by their start times alone (slot 0 = the earliest); min_visits as the
+    # semester planner reads it: 0 -> 1, above visits -> visits
+    dated = frame.drop(columns=["slot", "start_utc"]).assign(
+        start_utc=problem.slot_time(frame["slot"].to_numpy()).isot)
+    targets["min_visits"] = np.where(np.arange(problem.n_targets) % 2 == 0, 0, 5)
+    by_time = QueueProblem.from_frame(dated, targets, overheads=problem.overheads,
+                                      n_slots=problem.n_slots)
+    assert abs((by_time.start - problem.start).to_value("s")) < 1e-3
+    assert np.array_equal(by_time.observable, problem.observable)
+    assert by_time.min_visits.tolist() == np.where(
+        np.arange(problem.n_targets) % 2 == 0, 1, problem.visits).tolist()
 
 
 def test_bad_input_raises_input_error():

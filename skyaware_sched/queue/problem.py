@@ -418,20 +418,7 @@ class QueueProblem:
             raise InputError(f"forecast names targets not in the target list: "
                              f"{sorted(unknown)[:5]}", field=target_column)
         rows = frame[target_column].astype(str).map(index).to_numpy()
-        if slot_column in frame:
-            slots = frame[slot_column].to_numpy().astype(int)
-            if start is None:
-                if time_column not in frame:
-                    raise InputError("give start= or a start_utc column", field="start")
-                first = np.argmin(slots)
-                start = Time(frame[time_column].iloc[first]) - slots[first] * slot_s * u.s
-        else:
-            if time_column not in frame:
-                raise InputError(f"forecast frame needs '{slot_column}' or '{time_column}'",
-                                 field=slot_column)
-            times = Time(list(frame[time_column]))
-            start = times.min() if start is None else Time(start)
-            slots = np.rint(((times - start).to_value(u.s)) / slot_s).astype(int)
+        slots, start = _frame_slots(frame, slot_column, time_column, start, slot_s)
         if slots.size and slots.min() < 0:
             raise InputError("forecast rows before the start of the grid", field=slot_column)
         last = int(slots.max()) + 1 if slots.size else 0
@@ -491,3 +478,23 @@ class QueueProblem:
                    alt_deg=grid(alt_column, np.nan), az_deg=grid(az_column, np.nan),
                    location=location, budget=budget or Budget(),
                    overheads=overheads or Overheads())
+
+
+def _frame_slots(frame, slot_column: str, time_column: str, start, slot_s: float):
+    """(slot index of every row, Time of slot 0): the frame's ``slot`` column (slot 0 at
+    ``start``, else dated by the ``start_utc`` of a row), or its ``start_utc`` times on a grid
+    of ``slot_s`` from ``start`` (default the earliest)."""
+    if slot_column in frame:
+        slots = frame[slot_column].to_numpy().astype(int)
+        if start is None:
+            if time_column not in frame:
+                raise InputError("give start= or a start_utc column", field="start")
+            first = np.argmin(slots)
+            start = Time(frame[time_column].iloc[first]) - slots[first] * slot_s * u.s
+        return slots, start
+    if time_column not in frame:
+        raise InputError(f"forecast frame needs '{slot_column}' or '{time_column}'",
+                         field=slot_column)
+    times = Time(list(frame[time_column]))
+    start = times.min() if start is None else Time(start)
+    return np.rint(((times - start).to_value(u.s)) / slot_s).astype(int), start

@@ -90,12 +90,7 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
                       sun_altitude_deg=limits.sun_max_altitude_deg)
     check_count(len(targets) * grid.n_slots, SEMESTER_CELLS, "step",
                 f"{len(targets)} targets x {grid.n_slots} slots")
-    if isinstance(allocation, Allocation):
-        alloc = allocation
-    elif allocation is None:
-        alloc = full_allocation(grid)
-    else:
-        alloc = read_allocation(allocation, grid, site)
+    alloc = _allocation(allocation, grid, site)
     requests = requests_from_targets(targets)
     notes = list(getattr(targets, "notes", [])) + list(requests.notes)
     known = np.asarray(targets.vmag_known, bool)
@@ -138,19 +133,9 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
                      "dropped")
     t0 = mark("check", t0)
 
-    completed = None
-    weather = {"runs": int(weather_runs)}
-    if weather_runs:
-        model = weather_model(site)
-        batches = np.array_split(np.arange(int(weather_runs)),
-                                 min(int(weather_runs), max(4 * int(workers), 1)))
-        parts = run_tasks(weather_task, batches, scheduler=scheduler, workers=workers,
-                          shared=(problem, final, grid.nights, model, int(seed)))
-        completed = np.concatenate(parts)
-        weather.update(seed=int(seed), persistence=model.persistence,
-                       clear_fraction_by_month=list(model.clear_by_month),
-                       source=model.source, persistence_source=model.persistence_source)
-    else:
+    completed, weather = _weather_runs(problem, final, grid, site, int(weather_runs),
+                                       int(seed), scheduler, workers)
+    if not weather_runs:
         notes.append("no weather realisations: p_complete and expected_visits assume "
                      "every allocated night clear")
     t0 = mark("weather", t0)
@@ -171,6 +156,31 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
         visits=visits, dropped=dropped, completion=completion, solver=report,
         weather=weather, completed=completed, notes=notes, timings=timings,
         acquisition_s=acquisition_s, readout_s=readout_s, seed=int(seed))
+
+
+def _allocation(allocation, grid, site) -> Allocation:
+    """An Allocation as given, every night in full (None), or read from a CSV path."""
+    if isinstance(allocation, Allocation):
+        return allocation
+    if allocation is None:
+        return full_allocation(grid)
+    return read_allocation(allocation, grid, site)
+
+
+def _weather_runs(problem, final, grid, site, runs: int, seed: int, scheduler, workers):
+    """(completed per run and target or None, weather summary dict): the plan ``final`` run
+    through ``runs`` weather realisations of the site's model, in batches over the workers."""
+    weather = {"runs": runs}
+    if not runs:
+        return None, weather
+    model = weather_model(site)
+    batches = np.array_split(np.arange(runs), min(runs, max(4 * int(workers), 1)))
+    parts = run_tasks(weather_task, batches, scheduler=scheduler, workers=workers,
+                      shared=(problem, final, grid.nights, model, seed))
+    weather.update(seed=seed, persistence=model.persistence,
+                   clear_fraction_by_month=list(model.clear_by_month),
+                   source=model.source, persistence_source=model.persistence_source)
+    return np.concatenate(parts), weather
 
 
 def _check(budget_ms, step_min, time_limit_s, weather_runs, workers, targets) -> None:
