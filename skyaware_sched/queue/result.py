@@ -46,8 +46,9 @@ class SolverReport:
 class QueueResult:
     """exposures : DataFrame (EXPOSURE_COLUMNS), one row an exposure, in time order.
     visits : list of (target index, start slot) in time order (what the checker reads).
-    unscheduled : DataFrame (target, reason, visits_requested, visits_scheduled) for targets
-        that got no visit at all; ``targets`` has the same columns for every target.
+    unscheduled : DataFrame (target, reason, visits_requested, visits_min, visits_scheduled)
+        for targets that got no visit at all; ``targets`` has the same columns for every
+        target.
     solver : :class:`SolverReport`; metrics : dict from :func:`metrics`."""
 
     problem: QueueProblem
@@ -134,9 +135,10 @@ def build_result(problem: QueueProblem, visits, report: SolverReport) -> QueueRe
     reasons = unscheduled_reasons(problem, visits, report.status)
     summary = [{"target": problem.names[t], "reason": reasons[t],
                 "visits_requested": int(problem.visits[t]),
+                "visits_min": int(problem.min_visits[t]),
                 "visits_scheduled": visit_number.get(t, 0)} for t in range(problem.n_targets)]
     targets = pd.DataFrame(summary, columns=["target", "reason", "visits_requested",
-                                             "visits_scheduled"])
+                                             "visits_min", "visits_scheduled"])
     unscheduled = targets[targets["visits_scheduled"] == 0].reset_index(drop=True)
     report.science = float(sum(problem.priority[t] for t, _ in visits))
     return QueueResult(problem=problem, visits=visits, exposures=frame, unscheduled=unscheduled,
