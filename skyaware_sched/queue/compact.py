@@ -52,6 +52,7 @@ class CompactModel:
         cap = problem.budget.per_target_total_ms
         soft = bool(problem.budget.soft_weight)
         self.keys, self.start, self.pres, self.useful = [], {}, {}, {}
+        self.elements = []  # (key, value, effective, table): hinted with the starts
         self.tie_tables, penalties, intervals = {}, [], []
         for t in targets:
             c = cands[t]
@@ -80,7 +81,7 @@ class CompactModel:
                 if soft:
                     table = np.zeros(n_slots + 1, dtype=np.int64)
                     table[useful] = pen[useful]
-                    penalties.append(element_if_present(model, sv, p, table, f"pen_{t}_{v}"))
+                    penalties.append(self._element(key, sv, p, table, f"pen_{t}_{v}"))
                 if v > 0:
                     prev = (t, v - 1)
                     model.add_implication(p, self.pres[prev])
@@ -89,7 +90,7 @@ class CompactModel:
                 if cap is not None:
                     table = np.zeros(n_slots + 1, dtype=np.int64)
                     table[useful] = np.ceil(prep.accumulated[t, useful] * CONTAMINATION_SCALE)
-                    acc.append(element_if_present(model, sv, p, table, f"acc_{t}_{v}"))
+                    acc.append(self._element(key, sv, p, table, f"acc_{t}_{v}"))
                 if v == k_least - 1 and forced:
                     model.add(p == 1)  # (and so every earlier visit of t)
                 elif v == k_least - 1 and v > 0:
@@ -192,6 +193,12 @@ class CompactModel:
                         zones.append((kj, zk, z))
                 self.pairs.append((ka, kb, before, zones))
 
+    def _element(self, key, start, present, table, name):
+        """:func:`element_if_present`, recorded so that :meth:`hint` hints its variables."""
+        value, eff = element_if_present(self.model, start, present, table, name)
+        self.elements.append((key, value, eff, table))
+        return eff
+
     # ----------------------------------------------------------- objectives
     def maximise_science(self, at_most: int | None = None):
         """Objective: the science; ``at_most`` adds ``science <= at_most`` (a proven bound)."""
@@ -203,8 +210,8 @@ class CompactModel:
         """Keep the science at or above a value and minimise the tie-break cost."""
         model = self.model
         model.add(self.science >= int(science_at_least))
-        costs = [element_if_present(model, self.start[k], self.pres[k], self.tie_tables[k],
-                                    f"tie_{k[0]}_{k[1]}") for k in self.keys]
+        costs = [self._element(k, self.start[k], self.pres[k], self.tie_tables[k],
+                               f"tie_{k[0]}_{k[1]}") for k in self.keys]
         self.tie_cost = sum(costs) if costs else 0
         model.minimize(self.tie_cost)
 
@@ -227,6 +234,9 @@ class CompactModel:
             model.add_hint(self.pres[key], int(s is not None))
             value[key] = int(self.useful[key[0]][0]) if s is None else s
             model.add_hint(self.start[key], value[key])
+        for key, var, eff, table in self.elements:  # a complete hint: no search to finish it
+            model.add_hint(var, int(table[value[key]]))
+            model.add_hint(eff, int(table[value[key]]) if key in chosen else 0)
         chosen.update(self.fixed_start)
         for ka, kb, before, zones in self.pairs:
             a_first = (ka in chosen and (kb not in chosen or chosen[ka] < chosen[kb]))
@@ -254,11 +264,12 @@ class CompactModel:
 
 
 def element_if_present(model, index, present, table, name):
-    """An IntVar equal to table[index] when ``present``, else 0 (table >= 0)."""
+    """(value, effective): IntVars, value = table[index] and effective = value when
+    ``present``, else 0 (table >= 0)."""
     hi = int(table.max())
     value = model.new_int_var(0, hi, name)
     model.add_element(index, [int(a) for a in table], value)
     eff = model.new_int_var(0, hi, name + "_eff")
     model.add(eff == value).only_enforce_if(present)
     model.add(eff == 0).only_enforce_if(~present)
-    return eff
+    return value, eff

@@ -364,8 +364,8 @@ def _tie_break(problem, prep, model, visits, objective, clock, run, details, *, 
     cost = _tie_total(prep, visits)
     status = "not run"
     if model.keys and share > 0:
-        model.hint(visits)
         model.minimise_tie_break(int(round(objective)))
+        model.hint(visits)  # (after: the hint then covers the tie-break's own variables)
         wall, det = clock.until(1.0 - _RESULT_RESERVE, cap=share)
         solver, code, found = model.solve(time_limit_s=wall, deterministic_time=det,
                                           subsolvers=None, light_presolve=True, **run)
