@@ -219,13 +219,15 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, *, science_end
                                              clock, run, windows, science_end=science_end)
     if not proven:  # time left: larger kernels, up to every target (the exact model's bound)
         proven = search.rounds(science_end)
-    best, bound, final, rounds = search.best, search.bound, search.final, search.log
-    if final is None or any(t not in final.useful for t, _ in best):
-        final = CompactModel(problem, prep, cands, targets={t for t, _ in best})
+    best, bound, rounds = search.best, search.bound, search.log
+    # the tie-break's model: the schedule's targets only (presolving the exact model on every
+    # target takes most of the tie-break's share; docs/queue.md)
+    final = CompactModel(problem, prep, cands, targets={t for t, _ in best})
+    solved = search.final or final
     objective = float(science_units(prep, best))
     phase.update(phase1_s=clock.elapsed(), kernel_rounds=rounds, windows=windows,
-                 visit_nodes=len(final.keys), slew_pairs=len(final.pairs),
-                 candidates=int(sum(final.useful[t].size for t, _ in final.keys)))
+                 visit_nodes=len(solved.keys), slew_pairs=len(solved.pairs),
+                 candidates=int(sum(solved.useful[t].size for t, _ in solved.keys)))
     status = "OPTIMAL" if objective >= _whole(bound) else "FEASIBLE"
     return best, objective, float(_whole(bound)), status, final, phase
 
