@@ -401,12 +401,11 @@ def bundled_vmag(targets: TargetList) -> TargetList:
         return targets
     notes = [n for n in targets.notes if not n.startswith("no magnitude")]
     notes.append(f"V taken from the bundled lists (same star by name and position): "
-                 f"{len(lent)} target(s): " + ", ".join(lent[:10])
-                 + (" ..." if len(lent) > 10 else ""))
+                 f"{len(lent)} target(s): " + _first_names(lent))
     still = table["name"].to_numpy()[~np.isfinite(table["vmag"].to_numpy(dtype=float))]
     if len(still):
         notes.append(f"no magnitude (no V, no Gaia G): {len(still)} target(s): "
-                     + ", ".join(still[:10]) + (" ..." if len(still) > 10 else ""))
+                     + _first_names(still))
     return TargetList(table, targets.coords, targets.source, notes)
 
 
@@ -649,8 +648,7 @@ def build_targets(raw: pd.DataFrame, units: dict, file: str, *,
         names = table["name"][above].tolist()
         notes.append(_warn(f"{file}: {label('min_visits')} above {label('visits')} in "
                            f"{len(names)} row(s), read as {label('visits')} (that many visits "
-                           "in a night or none): " + ", ".join(names[:10])
-                           + (" ..." if len(names) > 10 else "")))
+                           "in a night or none): " + _first_names(names)))
     order = [c for c in TABLE_COLUMNS if c in table.columns]
     table = table[order + [c for c in table.columns if c not in order]]
     keep = [i - 1 for i in rows]
@@ -659,7 +657,7 @@ def build_targets(raw: pd.DataFrame, units: dict, file: str, *,
             table[canon or str(col)] = raw[col].to_numpy()[keep]
     if inactive:
         notes.append(f"skipped {len(inactive)} inactive row(s) (active = false): "
-                     + ", ".join(inactive[:10]) + (" ..." if len(inactive) > 10 else ""))
+                     + _first_names(inactive))
     if unknown:
         notes.append(_warn(f"{file}: columns not interpreted (kept as they are): "
                            + ", ".join(unknown)))
@@ -667,6 +665,12 @@ def build_targets(raw: pd.DataFrame, units: dict, file: str, *,
         notes.append(_warn(f"{file}: every RA is a plain number below 24; RA is read in "
                            "DEGREES: if these are hours, multiply by 15 or write hh:mm:ss"))
     return TargetList(table, _make_coords(table), file, notes)
+
+
+def _first_names(names, most: int = 10) -> str:
+    """The first ``most`` names, comma-separated, and ' ...' when there are more."""
+    names = list(names)
+    return ", ".join(str(n) for n in names[:most]) + (" ..." if len(names) > most else "")
 
 
 def _warn(message: str) -> str:
@@ -694,12 +698,11 @@ def _magnitudes(table: pd.DataFrame, notes: list):
         if not source:
             continue
         names = table["name"].to_numpy()[~catalogue & (how == source)]
-        notes.append(f"{source}: {len(names)} target(s): " + ", ".join(names[:10])
-                     + (" ..." if len(names) > 10 else ""))
+        notes.append(f"{source}: {len(names)} target(s): " + _first_names(names))
     none = table["name"].to_numpy()[~np.isfinite(vmag)]
     if len(none):
         notes.append(f"no magnitude (no V, no Gaia G): {len(none)} target(s): "
-                     + ", ".join(none[:10]) + (" ..." if len(none) > 10 else ""))
+                     + _first_names(none))
 
 
 def _sptype(text: str, file, row, field) -> str:
@@ -723,7 +726,7 @@ def _types(table: pd.DataFrame, notes: list):
     assumed = table["name"].to_numpy()[table["sptype_source"].to_numpy() == SOURCE_ASSUMED]
     if len(assumed):
         notes.append(f"no spectral type or Teff: {DEFAULT_SPTYPE} assumed for {len(assumed)} "
-                     "target(s): " + ", ".join(assumed[:10]) + (" ..." if len(assumed) > 10 else ""))
+                     "target(s): " + _first_names(assumed))
 
 
 def _make_coords(table: pd.DataFrame) -> SkyCoord:
