@@ -160,7 +160,7 @@ def greedy_visits(problem: QueueProblem, prep: Prepared | None = None, *, rule: 
             _, t, s = best
             place(t, s)
             now, last = s + int(prep.visit_slots[t]), t
-        for t in short_targets(problem, [(t, s) for t in placed for s in placed[t]]):
+        for t in short_targets(problem.min_visits, [(t, s) for t in placed for s in placed[t]]):
             unplace(t)  # (a shorter gap is never needed where a visit is taken out)
     else:
         raise ValueError(f"unknown greedy rule {rule!r}")

@@ -227,9 +227,10 @@ def gap_violations(prep: Prepared, visits) -> list[int]:
     return bad
 
 
-def short_targets(problem: QueueProblem, visits) -> set[int]:
-    """Targets of visits [(target, start)] with fewer visits than their ``min_visits``."""
+def short_targets(min_visits, visits) -> set[int]:
+    """Targets of visits [(target, start)] with fewer visits than their ``min_visits`` (per
+    target: ``QueueProblem.min_visits``)."""
     count: dict[int, int] = {}
     for t, _ in visits:
         count[int(t)] = count.get(int(t), 0) + 1
-    return {t for t, k in count.items() if k < int(problem.min_visits[t])}
+    return {t for t, k in count.items() if k < int(min_visits[t])}

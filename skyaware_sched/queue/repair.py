@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import bisect
 
-from .model import Prepared, candidate_starts
+from .model import Prepared, candidate_starts, short_targets
 from .problem import QueueProblem
 
 
@@ -121,7 +121,7 @@ def compress(sq: Sequencer, visits):
             trial = sq.timed(seq + [t], starts, len(seq))
             if trial is not None and sq.within_cap(seq + [t], trial):
                 seq, starts = seq + [t], trial
-        short = {t for t in seq if sq.least[t] > 1 and seq.count(t) < sq.least[t]}
+        short = short_targets(sq.least, zip(seq, starts))
         if not short:
             return seq, starts
         visits = [(t, s) for t, s in zip(seq, starts) if t not in short]

@@ -8,9 +8,9 @@ targets, with the last visit before and the first visit after the window as fixe
 neighbours, so the slews into and out of the window are exact). A target's visits outside the
 window count against its request and its min_visits, and keep their spacing. The subproblem
 is small (a few visits, tens of targets) and CP-SAT usually proves it in well under a second;
-the step keeps its result only if it is worth more. Windows overlap by half and sweep the night again while
-time is left; a sweep that improves nothing moves on to a larger neighbourhood (:data:`WINDOWS`),
-and the last one ends the search (:func:`window_search`).
+the step keeps its result only if it is worth more. Windows overlap by half and sweep the
+night again while time is left; a sweep that improves nothing moves on to a larger
+neighbourhood (:data:`WINDOWS`), and the last one ends the search (:func:`window_search`).
 """
 from __future__ import annotations
 
