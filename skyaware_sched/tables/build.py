@@ -155,30 +155,69 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
     bias = np.asarray(bias_ms, dtype=np.float64)
     if bias.shape != shape:
         raise InputError(f"bias_ms has shape {bias.shape}, expected {shape}", field="bias_ms")
-    V = vmag[:, None, None]
-    S = sky_sb[None, :, None]
-    arrays = {"vmag": vmag, "sky_sb": sky_sb, "dv_kms": dv_kms}
-    # cells the simulator could not compute sensibly (its fit diverges where the sky
-    # outshines the star): non-finite values, a bias beyond the sky's own lines (|bias| >
-    # max|dv| + the 25 km/s CCF half-window) or a sigma above 100 km/s; stored as NaN
     variances_ms2 = {k: (None if v is None else
                          np.broadcast_to(np.asarray(v, dtype=np.float64), shape))
                      for k, v in variances_ms2.items()}
-    bad = ~np.isfinite(bias) | (np.abs(bias) > 1e3 * (np.max(np.abs(dv_kms)) + 25.0))
-    for v in variances_ms2.values():
-        if v is not None:
-            bad |= ~np.isfinite(v) | (v > 1e10) | (v < 0)
-    for given in (sigma_ms, correction_noise_ms):
-        if given is not None:
-            bad |= ~np.isfinite(np.asarray(given, dtype=np.float64))
-    invalid = np.argwhere(bad)
+    bad = _invalid_cells(bias, variances_ms2, dv_kms, (sigma_ms, correction_noise_ms))
     if bad.any():
         bias = np.where(bad, np.nan, bias)
         variances_ms2 = {k: (None if v is None else np.where(bad, np.nan, v))
                          for k, v in variances_ms2.items()}
+    arrays = {"vmag": vmag, "sky_sb": sky_sb, "dv_kms": dv_kms}
+    fields, part_var = _encode_fields(arrays, bias, variances_ms2, vmag, sky_sb, shape)
+    for name, given, part in (("sigma_ms", sigma_ms, "sigma"),
+                              ("correction_noise_ms", correction_noise_ms, "correction_noise")):
+        if given is None:
+            continue
+        sig = np.where(bad, np.nan, np.asarray(given, dtype=np.float64))
+        dev = np.nan_to_num(np.abs(np.sqrt(part_var[part]) - sig))
+        if np.any(dev > 1e-3 * np.maximum(sig, 1e-12) + 1e-9):
+            raise InputError(f"variance components do not add up to {name}^2", field=name)
+    floor = _star_floor(floor_ms, vmag.size)
+    arrays[FLOOR_ARRAY] = floor.astype(np.float32)
+    invalid = np.argwhere(bad)
+    metadata = {
+        "kind": KIND, "schema_version": SCHEMA_VERSION, "instrument": instrument,
+        "method": method, "exptime_s": float(exptime_s), "fields": fields,
+        "grid": {"vmag": vmag.tolist(), "sky_sb": sky_sb.tolist(), "dv_kms": dv_kms.tolist()},
+        "floor_model": fit_floor_model(vmag, floor),
+        "simulator": simulator, "engine": engine, "seed": int(seed),
+        "realizations": int(realizations), "package_version": __version__, "source": source,
+        "invalid_cells": {
+            "count": int(len(invalid)),
+            "vmag_sky_dv": [[float(vmag[i]), float(sky_sb[j]), float(dv_kms[k])]
+                            for i, j, k in invalid[:200]],
+            "doc": "cells the simulator failed on or returned non-physical values for (its "
+                   "fit diverges where the sky outshines the star): NaN, flagged NO_DATA"},
+    }
+    if extra_metadata:
+        metadata.update(extra_metadata)
+    return arrays, metadata
+
+
+def _invalid_cells(bias, variances_ms2: dict, dv_kms, given) -> np.ndarray:
+    """Cells the simulator could not compute sensibly (its fit diverges where the sky
+    outshines the star), stored as NaN: non-finite values, a bias beyond the sky's own lines
+    (|bias| > max|dv| + the 25 km/s CCF half-window), a variance negative or above
+    (100 km/s)^2, or a non-finite value in the ``given`` totals."""
+    bad = ~np.isfinite(bias) | (np.abs(bias) > 1e3 * (np.max(np.abs(dv_kms)) + 25.0))
+    for v in variances_ms2.values():
+        if v is not None:
+            bad |= ~np.isfinite(v) | (v > 1e10) | (v < 0)
+    for total in given:
+        if total is not None:
+            bad |= ~np.isfinite(np.asarray(total, dtype=np.float64))
+    return bad
+
+
+def _encode_fields(arrays: dict, bias, variances_ms2: dict, vmag, sky_sb, shape):
+    """Store each quantity of :data:`FIELD_LAWS` in ``arrays`` as its flux-normalised function
+    of (rho, dv) (rho = sky flux / star flux, its power measured). Returns (the fields'
+    metadata, {part: the summed variance of sigma / correction_noise})."""
+    V = vmag[:, None, None]
+    rho = _flux(sky_sb[None, :, None]) / _flux(V)
     fields = []
     part_var = {"sigma": np.zeros(shape), "correction_noise": np.zeros(shape)}
-    rho = _flux(S) / _flux(V)
     all_var = sum(np.asarray(v, dtype=np.float64) for v in variances_ms2.values()
                   if v is not None)
     negligible = 1e-12 * float(np.nanmax(all_var)) if np.ndim(all_var) else 0.0
@@ -207,14 +246,12 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
         star_power = law.pop("star_power")
         fields.append({"quantity": key, "star_flux_power": star_power - p,
                        "sky_flux_power": p, **law})
-    for name, given, part in (("sigma_ms", sigma_ms, "sigma"),
-                              ("correction_noise_ms", correction_noise_ms, "correction_noise")):
-        if given is None:
-            continue
-        sig = np.where(bad, np.nan, np.asarray(given, dtype=np.float64))
-        dev = np.nan_to_num(np.abs(np.sqrt(part_var[part]) - sig))
-        if np.any(dev > 1e-3 * np.maximum(sig, 1e-12) + 1e-9):
-            raise InputError(f"variance components do not add up to {name}^2", field=name)
+    return fields, part_var
+
+
+def _star_floor(floor_ms, n_vmag: int) -> np.ndarray:
+    """The star's own noise per V (n_vmag,), from (n_vmag,) or a full grid that must not
+    depend on sky or dv."""
     floor = np.asarray(floor_ms, dtype=np.float64)
     if floor.ndim == 3:
         spread = np.nanmax(floor, axis=(1, 2)) - np.nanmin(floor, axis=(1, 2))
@@ -222,26 +259,9 @@ def assemble_table(*, instrument: str, method: str, vmag, sky_sb, dv_kms, bias_m
             raise InputError("floor_ms depends on sky or dv; it must be the star's own noise",
                              field="floor_ms")
         floor = np.nanmax(floor, axis=(1, 2))
-    if floor.shape != (vmag.size,):
+    if floor.shape != (n_vmag,):
         raise InputError(f"floor_ms has shape {floor.shape}", field="floor_ms")
-    arrays[FLOOR_ARRAY] = floor.astype(np.float32)
-    metadata = {
-        "kind": KIND, "schema_version": SCHEMA_VERSION, "instrument": instrument,
-        "method": method, "exptime_s": float(exptime_s), "fields": fields,
-        "grid": {"vmag": vmag.tolist(), "sky_sb": sky_sb.tolist(), "dv_kms": dv_kms.tolist()},
-        "floor_model": fit_floor_model(vmag, floor),
-        "simulator": simulator, "engine": engine, "seed": int(seed),
-        "realizations": int(realizations), "package_version": __version__, "source": source,
-        "invalid_cells": {
-            "count": int(len(invalid)),
-            "vmag_sky_dv": [[float(vmag[i]), float(sky_sb[j]), float(dv_kms[k])]
-                            for i, j, k in invalid[:200]],
-            "doc": "cells the simulator failed on or returned non-physical values for (its "
-                   "fit diverges where the sky outshines the star): NaN, flagged NO_DATA"},
-    }
-    if extra_metadata:
-        metadata.update(extra_metadata)
-    return arrays, metadata
+    return floor
 
 
 #: what the stored parts mean (DESIGN.md, "Words used everywhere"), written into every table
