@@ -88,19 +88,7 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
     Returns {method: Forecast}.
     """
     inst = load_instrument(instrument)
-    tables = dict(tables)
-    want_auto = AUTO in tables
-    if want_auto:
-        if tables.pop(AUTO) is not None:
-            raise InputError("method 'auto' takes the packaged tables of every method; pass "
-                             "the tables per method instead", field="method")
-        for method in inst.supported_methods:
-            tables.setdefault(method, None)
-    for method in tables:
-        if method not in inst.supported_methods:
-            raise InputError(f"instrument {inst.id} does not support method {method!r} "
-                             f"(supported: {', '.join(inst.supported_methods)})",
-                             field="method")
+    tables, want_auto = _requested_tables(inst, tables)
     site = load_site(site if site is not None else inst.site)
     limits = limits or ObservingLimits()
     conditions = conditions or Conditions()
@@ -142,15 +130,8 @@ def forecast_methods(targets, starts, site=None, *, instrument: str, tables: dic
     # per method: the table lookups and the budget
     out = {}
     for method, groups in table_sets.items():
-        v_eff, best, used = None, None, np.empty(n_t, dtype=object)
-        for rows, table in groups:
-            ve = effective_vmag(worst_case_vmag(targets), losses, table, inst,
-                                site.extinction_v, conditions.transparency)
-            where = needed if len(groups) == 1 else np.logical_and(
-                rows[:, None], np.ones((n_t, sg.n_grid), bool) if needed is None else needed)
-            b = worst_case_contamination(table, light, search, ve, exptime_grid, sg, where)
-            v_eff, best = merge_rows(rows, ve, v_eff), merge_rows(rows, b, best)
-            used[rows] = table.sptype
+        v_eff, best, used = _table_lookups(groups, targets, inst, site, conditions, losses,
+                                           light, search, exptime_grid, sg, needed)
         arrays = dict(common)
         arrays["vmag_eff"] = sg.at_mid(v_eff)
         arrays.update(best)
@@ -216,6 +197,43 @@ def _auto(forecasts: dict, methods: list, common: dict) -> Forecast:
     forecast.arrays = arrays
     forecast.per_time = {k: v.copy() for k, v in first.per_time.items()}
     return forecast
+
+
+def _requested_tables(inst, tables: dict):
+    """(tables {method: ErrorTable or None}, auto wanted): ``auto`` (value None) expands to
+    every method of the instrument; a method the instrument does not support is an error."""
+    tables = dict(tables)
+    want_auto = AUTO in tables
+    if want_auto:
+        if tables.pop(AUTO) is not None:
+            raise InputError("method 'auto' takes the packaged tables of every method; pass "
+                             "the tables per method instead", field="method")
+        for method in inst.supported_methods:
+            tables.setdefault(method, None)
+    for method in tables:
+        if method not in inst.supported_methods:
+            raise InputError(f"instrument {inst.id} does not support method {method!r} "
+                             f"(supported: {', '.join(inst.supported_methods)})",
+                             field="method")
+    return tables, want_auto
+
+
+def _table_lookups(groups, targets, inst, site, conditions, losses, light, search,
+                   exptime_grid, sg, needed):
+    """One method's table lookups: for each (rows, table) of ``groups`` (the targets of one
+    spectral-type table), the effective magnitude and the worst-case contamination on the
+    grid. Returns (vmag_eff, {array: values}, table sptype per target)."""
+    n_t = len(targets)
+    v_eff, best, used = None, None, np.empty(n_t, dtype=object)
+    for rows, table in groups:
+        ve = effective_vmag(worst_case_vmag(targets), losses, table, inst,
+                            site.extinction_v, conditions.transparency)
+        where = needed if len(groups) == 1 else np.logical_and(
+            rows[:, None], np.ones((n_t, sg.n_grid), bool) if needed is None else needed)
+        b = worst_case_contamination(table, light, search, ve, exptime_grid, sg, where)
+        v_eff, best = merge_rows(rows, ve, v_eff), merge_rows(rows, b, best)
+        used[rows] = table.sptype
+    return v_eff, best, used
 
 
 def _budget_ms(budget, budget_applies_to: str) -> float:
