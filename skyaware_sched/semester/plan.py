@@ -124,9 +124,8 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
                           table_override=table, budget_ms=budget_ms, limits=limits,
                           readout_s=readout_s)
     visits, dropped = _keep_checked(visits.assign(**sky), requests)
-    final = {}
-    for (t, n), own in visits.groupby(["target_index", "night_index"]):
-        final[(int(t), int(n))] = sorted(own["slot"].astype(int))
+    final = {(int(t), int(n)): sorted(own["slot"].astype(int))
+             for (t, n), own in visits.groupby(["target_index", "night_index"])}
     if len(dropped):
         notes.append(f"{len(dropped)} planned visit(s) failed the exact forecast of their "
                      "exposures (the plan integrates the sky on its slot grid) and were "
@@ -140,14 +139,7 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
                      "every allocated night clear")
     t0 = mark("weather", t0)
 
-    n_t = len(requests)
-    planned = np.bincount(visits["target_index"].astype(int), minlength=n_t)
-    planned_nights = np.bincount([t for t, _n in final], minlength=n_t)
-    obs_nights = np.bincount([t for t, _n in observable], minlength=n_t)
-    usable_nights = np.array([sum(problem.usable(t, n) for n in
-                                  problem.nights_by_target.get(t, [])) for t in range(n_t)])
-    completion = completion_table(requests, problem, planned, planned_nights, obs_nights,
-                                  usable_nights, completed, known)
+    completion = _completion(requests, problem, visits, final, observable, completed, known)
     timings["total"] = time.perf_counter() - t_start
     return SemesterPlan(
         site_id=site.id, instrument=inst.id, method=method, budget_ms=budget_ms,
@@ -156,6 +148,19 @@ def plan_semester(targets, *, site=None, instrument: str = "neid-hr", start, end
         visits=visits, dropped=dropped, completion=completion, solver=report,
         weather=weather, completed=completed, notes=notes, timings=timings,
         acquisition_s=acquisition_s, readout_s=readout_s, seed=int(seed))
+
+
+def _completion(requests, problem, visits, final: dict, observable: dict, completed, known):
+    """The completion table: per target the visits and nights planned, the nights it is
+    observable and usable, and the weather's completions (:func:`.summary.completion_table`)."""
+    n_t = len(requests)
+    planned = np.bincount(visits["target_index"].astype(int), minlength=n_t)
+    planned_nights = np.bincount([t for t, _n in final], minlength=n_t)
+    obs_nights = np.bincount([t for t, _n in observable], minlength=n_t)
+    usable_nights = np.array([sum(problem.usable(t, n) for n in
+                                  problem.nights_by_target.get(t, [])) for t in range(n_t)])
+    return completion_table(requests, problem, planned, planned_nights, obs_nights,
+                            usable_nights, completed, known)
 
 
 def _allocation(allocation, grid, site) -> Allocation:
