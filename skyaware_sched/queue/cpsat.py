@@ -31,6 +31,7 @@ The reported ``objective``, ``bound`` and ``gap`` are phase 1's, on the integer 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from ortools.sat.python import cp_model
@@ -38,7 +39,7 @@ from ortools.sat.python import cp_model
 from .compact import CompactModel
 from .greedy import greedy_visits, shift_to_cheapest
 from .repair import improve
-from .model import candidate_starts, gap_violations, prepare, science_units
+from .model import Prepared, candidate_starts, gap_violations, prepare, science_units
 from .params import PRIORITY_SCALE, SUBSOLVERS, TIE_SCALE
 from .problem import QueueProblem
 from .result import QueueResult, SolverReport, build_result
@@ -101,6 +102,32 @@ class _Clock:
         self.work += float(solver.deterministic_time)
 
 
+@dataclass
+class _Night:
+    """What every phase of one solve shares: the problem, its preparation and candidate
+    starts, the clock, CP-SAT's run keywords (workers, seed, log) and phase 1's subsolvers."""
+    problem: QueueProblem
+    prep: Prepared
+    cands: list
+    clock: _Clock
+    run: dict
+    subsolvers: tuple | None
+
+    def solve(self, model: CompactModel, until: float, *, cap: float | None = None,
+              share: float = 1.0, portfolio: bool = False, light_presolve=None):
+        """``model.solve`` for ``share`` of the time left until ``until`` (a fraction of the
+        limit; at most ``cap`` of it), charged to the clock; ``portfolio``: CP-SAT's own
+        subsolvers instead of phase 1's. Returns (solver, status, visits or None)."""
+        wall, det = self.clock.until(until, cap=cap)
+        wall = None if wall is None else wall * share
+        det = None if det is None else det * share
+        solver, code, found = model.solve(
+            time_limit_s=wall, deterministic_time=det, light_presolve=light_presolve,
+            subsolvers=None if portfolio else self.subsolvers, **self.run)
+        self.clock.charge(solver)
+        return solver, code, found
+
+
 def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
                 num_workers: int = 2, seed: int = 0,
                 deterministic_time: float | None = None, stride: int = 1,
@@ -142,7 +169,8 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         raise ValueError(f"unknown formulation {formulation!r}")
     cands = [candidate_starts(prep.allowed[t], stride) for t in range(problem.n_targets)]
     greedy = greedy_visits(problem, prep, stride=stride) if hint else []
-    run = dict(num_workers=num_workers, seed=seed, log=log)
+    night = _Night(problem, prep, cands, clock, dict(num_workers=num_workers, seed=seed,
+                                                     log=log), subsolvers)
     details = {"formulation": "compact", "num_workers": int(num_workers), "seed": int(seed),
                "time_limit_s": time_limit_s, "deterministic_time": deterministic_time,
                "stride": int(stride), "tie_break_share": tie_break_share,
@@ -151,13 +179,11 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     science_end = 1.0 - tie_break_share
     if problem.overheads.sequence_dependent:
         visits, objective, bound, status, final, phase = _science_with_slews(
-            problem, prep, cands, greedy, clock, run, science_end=science_end,
-            bound_share=bound_share, kernel_rounds=kernel_rounds, kernel_share=kernel_share,
-            subsolvers=subsolvers, hint=hint)
+            night, greedy, science_end=science_end, bound_share=bound_share,
+            kernel_rounds=kernel_rounds, kernel_share=kernel_share, hint=hint)
     else:
         visits, objective, bound, status, final, phase = _science_fixed(
-            problem, prep, cands, greedy, clock, run, science_end=science_end,
-            subsolvers=subsolvers, hint=hint)
+            night, greedy, science_end=science_end, hint=hint)
     details.update(phase)
     details["phase1_s"] = phase["phase1_s"]
     if visits is None:
@@ -165,8 +191,8 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
         if status == "UNKNOWN":
             status = "UNKNOWN (greedy schedule returned)"
     else:
-        visits = _tie_break(problem, prep, final, visits, objective, clock, run, details,
-                            stride=stride, share=tie_break_share)
+        visits = _tie_break(night, final, visits, objective, details, stride=stride,
+                            share=tie_break_share)
     details["deterministic_work"] = clock.work
     details["phase2_s"] = clock.elapsed() - details["phase1_s"]
     soft = bool(problem.budget.soft_weight)
@@ -181,18 +207,17 @@ def solve_cpsat(problem: QueueProblem, *, time_limit_s: float | None = 30.0,
     return result
 
 
-def _science_with_slews(problem, prep, cands, greedy, clock, run, *, science_end,
-                        bound_share, kernel_rounds, kernel_share, subsolvers, hint):
+def _science_with_slews(night: _Night, greedy, *, science_end, bound_share, kernel_rounds,
+                        kernel_share, hint):
     """Phase 1 with sequence-dependent slews: the relaxation's bound, then the kernel search
     on the exact model. Returns (visits, objective, bound, status, final model, phase times)."""
+    problem, prep, cands, clock = night.problem, night.prep, night.cands, night.clock
     relax = CompactModel(problem, prep, cands, slews=False)
     relax.maximise_science()
     if hint:
         relax.hint(greedy)
-    wall, det = clock.until(min(bound_share, science_end))
-    solver, code, relaxed = relax.solve(time_limit_s=wall, deterministic_time=det,
-                                        subsolvers=subsolvers, light_presolve=False, **run)
-    clock.charge(solver)
+    solver, code, relaxed = night.solve(relax, min(bound_share, science_end),
+                                        light_presolve=False)
     bound = float(solver.best_objective_bound) if relaxed is not None else float("nan")
     phase = {"bound_s": clock.elapsed(), "bound_status": solver.status_name(code),
              "relaxation_priority_sum": _priority_sum(problem, relaxed or [])}
@@ -209,14 +234,14 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, *, science_end
     kernel = {t for t, _ in relaxed} | {t for t, _ in best}
     if proven:  # the relaxation's optimum keeps every real slew: it is the optimum
         best = relaxed
-    search = _KernelSearch(problem, prep, cands, kernel, bound, clock, run, subsolvers)
+    search = _KernelSearch(night, kernel, bound)
     search.best = best
     windows = []
     if not proven:  # the first kernel, for kernel_share of the search time
         proven = search.rounds(clock.split(science_end, kernel_share), max_rounds=kernel_rounds)
     if not proven:  # windows of the night re-optimised over every target
-        search.best, proven = _window_search(problem, prep, cands, search.best, search.bound,
-                                             clock, run, windows, science_end=science_end)
+        search.best, proven = _window_search(night, search.best, search.bound, windows,
+                                             science_end=science_end)
     if not proven:  # time left: larger kernels, up to every target (the exact model's bound)
         proven = search.rounds(science_end)
     best, bound, rounds = search.best, search.bound, search.log
@@ -232,32 +257,27 @@ def _science_with_slews(problem, prep, cands, greedy, clock, run, *, science_end
     return best, objective, float(_whole(bound)), status, final, phase
 
 
-def _science_fixed(problem, prep, cands, greedy, clock, run, *, science_end, subsolvers, hint):
+def _science_fixed(night: _Night, greedy, *, science_end, hint):
     """Phase 1 with a fixed overhead: the exact model for most of the time; unproven, the local
     search and the window search, then the model again from the best schedule. Returns
     (visits, objective, bound, status, final model, phase times)."""
+    problem, prep, cands, clock = night.problem, night.prep, night.cands, night.clock
     final = CompactModel(problem, prep, cands)
     final.maximise_science()
     if hint:  # (the greedy schedule: hinted with it improved, the proofs took 2-4x longer)
         final.hint(greedy)
-    wall, det = clock.until(clock.split(science_end, _FIXED_MODEL_SHARE))
-    solver, code, visits = final.solve(time_limit_s=wall, deterministic_time=det,
-                                       subsolvers=subsolvers, **run)
-    clock.charge(solver)
+    solver, code, visits = night.solve(final, clock.split(science_end, _FIXED_MODEL_SHARE))
     status = solver.status_name(code)
     objective, bound = _objective_and_bound(solver, visits)
     windows = []
     if visits is not None and code != cp_model.OPTIMAL:  # local search, windows, proof
         visits = max((visits, improve(problem, prep, visits, cands=cands)),
                      key=lambda v: science_units(prep, v))
-        visits, proven = _window_search(problem, prep, cands, visits, bound, clock, run,
-                                        windows, science_end=science_end)
+        visits, proven = _window_search(night, visits, bound, windows,
+                                        science_end=science_end)
         if not proven and clock.left(science_end):  # time left: prove from the best
             final.hint(visits)
-            wall, det = clock.until(science_end)
-            solver, code, found = final.solve(time_limit_s=wall, deterministic_time=det,
-                                              subsolvers=subsolvers, **run)
-            clock.charge(solver)
+            solver, code, found = night.solve(final, science_end)
             if found is not None:
                 bound = min(bound, float(solver.best_objective_bound))
                 if science_units(prep, found) > science_units(prep, visits):
@@ -276,33 +296,26 @@ class _KernelSearch:
     the 10-25 unused targets of highest priority per slot; a round on every target tightens
     the bound to the exact model's."""
 
-    def __init__(self, problem, prep, cands, kernel, bound, clock, run, subsolvers):
-        self.problem, self.prep, self.cands = problem, prep, cands
-        self.kernel, self.bound, self.clock = set(kernel), bound, clock
-        self.run, self.subsolvers = run, subsolvers
-        self.order = _kernel_order(problem, prep, self.kernel)
+    def __init__(self, night: _Night, kernel, bound):
+        self.night, self.kernel, self.bound = night, set(kernel), bound
+        self.order = _kernel_order(night.problem, night.prep, self.kernel)
         self.bucket = int(np.clip(len(self.order) // 8, 10, 25))
         self.best, self.final, self.log, self.done = [], None, [], False
 
     def rounds(self, until: float, max_rounds: int | None = None) -> bool:
         """Rounds until ``until`` (a fraction of the limit), each an equal share of the time
         left (a round proven on its kernel leaves its time to the next). Returns proven."""
-        problem, prep, clock = self.problem, self.prep, self.clock
+        problem, prep, clock = self.night.problem, self.night.prep, self.night.clock
         r = 0
         while not self.done and (max_rounds is None or r < max_rounds) and clock.left(until):
             covers_all = not self.order
-            model = CompactModel(problem, prep, self.cands, targets=self.kernel)
+            model = CompactModel(problem, prep, self.night.cands, targets=self.kernel)
             model.maximise_science(at_most=int(_whole(self.bound)))
             model.hint(self.best)
-            wall, det = clock.until(until)
             planned = max_rounds if max_rounds is not None else r + 1 + int(
                 np.ceil(len(self.order) / self.bucket))
-            share = 1.0 / max(planned - r, 1)
-            wall = None if wall is None else wall * share
-            det = None if det is None else det * share
-            solver, code, found = model.solve(time_limit_s=wall, deterministic_time=det,
-                                              subsolvers=self.subsolvers, **self.run)
-            clock.charge(solver)
+            solver, code, found = self.night.solve(model, until,
+                                                   share=1.0 / max(planned - r, 1))
             self.final = model
             if found is not None and science_units(prep, found) > science_units(prep, self.best):
                 self.best = found
@@ -324,23 +337,27 @@ class _KernelSearch:
         return science_units(prep, self.best) >= _whole(self.bound)
 
 
-def _window_search(problem, prep, cands, best, bound, clock, run, windows, *, science_end,
+def _window_search(night: _Night, best, bound, windows, *, science_end,
                    step_cap: float = 0.1):
     """:func:`.window.window_search` on the clock: each step gets at most ``step_cap`` of the
     limit and none starts with less than ``_BUILD_MARGIN_S`` of wall time left (a step builds
     its model first: no step that the limit cuts short). Returns (best visits, proven)."""
+    clock = night.clock
+
     def step_limits():
         wall, _ = clock.until(science_end)
         if not clock.left(science_end) or (wall is not None and wall < _BUILD_MARGIN_S):
             return None
         wall, det = clock.until(science_end, cap=step_cap)
-        return dict(time_limit_s=wall, deterministic_time=det, subsolvers=SUBSOLVERS, **run)
+        return dict(time_limit_s=wall, deterministic_time=det, subsolvers=SUBSOLVERS,
+                    **night.run)
 
     def improved_by(window, value):
         windows.append({"window": list(window), "priority_sum": value / PRIORITY_SCALE,
                         "at_s": round(clock.elapsed(), 3)})
 
-    return window_search(problem, prep, cands, best, target=int(_whole(bound)),
+    return window_search(night.problem, night.prep, night.cands, best,
+                         target=int(_whole(bound)),
                          step_limits=step_limits, charge=clock.charge, improved_by=improved_by)
 
 
@@ -357,10 +374,11 @@ def _kernel_order(problem, prep, kernel):
     return sorted(rest, key=lambda t: (-density[t], t))
 
 
-def _tie_break(problem, prep, model, visits, objective, clock, run, details, *, stride, share):
+def _tie_break(night: _Night, model, visits, objective, details, *, stride, share):
     """Phase 2: slide each visit to its cheapest start between its neighbours, then let CP-SAT
     minimise the tie-break cost at the same science, for at most ``share`` of the limit (it
     stops earlier when proven)."""
+    problem, prep, clock = night.problem, night.prep, night.clock
     t_start = clock.elapsed()
     visits = shift_to_cheapest(problem, prep, visits, stride=stride)
     cost = _tie_total(prep, visits)
@@ -368,10 +386,8 @@ def _tie_break(problem, prep, model, visits, objective, clock, run, details, *, 
     if model.keys and share > 0:
         model.minimise_tie_break(int(round(objective)))
         model.hint(visits)  # (after: the hint then covers the tie-break's own variables)
-        wall, det = clock.until(1.0 - _RESULT_RESERVE, cap=share)
-        solver, code, found = model.solve(time_limit_s=wall, deterministic_time=det,
-                                          subsolvers=None, light_presolve=True, **run)
-        clock.charge(solver)
+        solver, code, found = night.solve(model, 1.0 - _RESULT_RESERVE, cap=share,
+                                          portfolio=True, light_presolve=True)
         status = solver.status_name(code)
         if found is not None and _tie_total(prep, found) <= cost and not gap_violations(
                 prep, found):
