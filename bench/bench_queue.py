@@ -27,6 +27,8 @@ and a dark one (2027-04-06).
     python bench/bench_queue.py            # 13-17 min on 2 cores at load 5-9
     python bench/bench_queue.py --quick    # 10 s limits, 100 targets, no LP bound
     python bench/bench_queue.py --sizes 100 --models wiyn --scale 0 --no-real   # one night
+    python bench/bench_queue.py --models wiyn,keck --scale 0 --no-real --solver-seeds 5
+        # the slew nights, each solved with 5 CP-SAT seeds: the spread of the gaps
 
 Every CP-SAT run here is wall-clock limited (the real forecast too: ``plan_night`` defaults
 to a deterministic limit, so the bench passes ``wall_clock=True``).
@@ -51,6 +53,9 @@ MODELS = {"fixed": ("fixed overhead (180 s acquisition per visit)", Overheads.fi
           "wiyn": ("WIYN-like slews (1 deg/s per axis, 120 s settle)", Overheads.wiyn_like()),
           "keck": ("Keck-like slews (0.85/0.65 deg/s, wrap at 270 deg, 15 s settle, 47 s readout)",
                    Overheads.keck_like())}
+#: issue 19's gap targets for the slew nights, by size (the spread line says how often a run
+#: meets them)
+TARGET_GAP = {100: 0.005, 200: 0.01}
 COLUMNS = ["method", "status", "visits", "exposures", "priority_sum", "bound", "gap_bound",
            "gap_lp", "over_budget", "violations", "night_used", "phase1_s", "phase2_s",
            "wall_s"]
@@ -136,7 +141,24 @@ def bench_night(n, model, args, observer, limit, with_lp):
     show(f"{n} targets, {title}; LP bound {lp['bound']:.2f} ({lp['wall_s']:.1f} s), "
          f"{int(problem.visits.sum())} visits requested, load {os.getloadavg()[0]:.1f}", rows)
     print(kernel_line(result))
+    if args.solver_seeds > 1 and overheads.sequence_dependent:
+        print(seed_spread(problem, result, n, args, limit))
     return time.perf_counter() - t0
+
+
+def seed_spread(problem, first, n, args, limit):
+    """The same night solved again with CP-SAT seeds 1..solver_seeds-1 (wall-clock runs
+    vary): the spread of the priority sums and gaps, and how many runs meet the target."""
+    results = [first] + [solve_cpsat(problem, time_limit_s=limit, num_workers=args.workers,
+                                     seed=s) for s in range(1, args.solver_seeds)]
+    sums = [r.metrics["priority_sum"] for r in results]
+    gaps = np.array([r.solver.details.get("science_gap", np.nan) for r in results])
+    line = (f"  seeds 0-{len(results) - 1}: priority sums {sums}, gap min / median / max "
+            f"{np.nanmin(gaps):.2%} / {np.nanmedian(gaps):.2%} / {np.nanmax(gaps):.2%}")
+    if n in TARGET_GAP:
+        met = int(np.sum(gaps <= TARGET_GAP[n] + 1e-12))
+        line += f"; the {TARGET_GAP[n]:.1%} target met in {met} of {len(results)}"
+    return line + f" (load {os.getloadavg()[0]:.1f})"
 
 
 def bench_real(args, limit):
@@ -175,6 +197,9 @@ def main():
     ap.add_argument("--scale", type=int, default=500, help="targets of the scale case (0: skip)")
     ap.add_argument("--no-real", action="store_true", help="skip the real-forecast case")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--solver-seeds", type=int, default=1,
+                    help="slew nights: solve again with CP-SAT seeds 1..N-1 and print the "
+                         "spread of the gaps (each run takes the full limit)")
     args = ap.parse_args()
     limit = 10.0 if args.quick else 30.0
     sizes = [100] if args.quick else [int(s) for s in args.sizes.split(",")]
