@@ -586,7 +586,8 @@ def wins_text(gained: dict) -> str:
     """One sentence: what the forecast wins against the Moon rule on this night."""
     return (f"Against the usual {MOON_RULE_SEPARATION_DEG:.0f} deg Moon rule (the same CP-SAT "
             f"on the same night, blind to the contamination): {gained['exposures_gained']:+d} "
-            f"exposures, {gained['science_h_gained']:+.2f} h of science "
+            f"exposures, {gained['science_h_gained']:+.2f} h of science, "
+            f"{gained['priority_gained']:+g} in priority sum "
             f"({gained['exposures_the_rule_forbids']} of ours where the rule forbids them), "
             f"and {gained['rule_over_budget_exposures']} of the rule's "
             f"{gained['rule_exposures']} exposures over the budget by the forecast.")

@@ -91,6 +91,10 @@ def test_moon_rule_baseline_reuses_the_forecast(plan):
     assert doc["moon_rule"]["separation_deg"] == 30.0
     assert doc["baselines"]["moon_rule"]["over_budget_exposures"] == over
     assert "Moon rule" in summary_text(plan) and "exposures over the budget" in summary_text(plan)
+    # the priority the forecast wins, from the two schedules' own priority sums
+    gained = plan.result.metrics["priority_sum"] - rule.metrics["priority_sum"]
+    assert plan.wins["priority_gained"] == pytest.approx(gained)
+    assert f"{gained:+g} in priority sum" in summary_text(plan)
 
 
 def test_unscheduled_have_reasons(plan, targets):

@@ -175,10 +175,11 @@ def _render_wins(gained: dict):
     """What the forecast wins tonight against the usual Moon rule (the same CP-SAT)."""
     st.subheader(f"What the forecast wins against the {MOON_RULE_SEPARATION_DEG:.0f} deg Moon "
                  "rule")
-    c = st.columns(3)
+    c = st.columns(4)
     c[0].metric("Exposures gained", f"{gained['exposures_gained']:+d}")
     c[1].metric("Science hours gained", f"{gained['science_h_gained']:+.2f}")
-    c[2].metric("Rule's exposures over budget",
+    c[2].metric("Priority gained", f"{gained['priority_gained']:+g}")
+    c[3].metric("Rule's exposures over budget",
                 f"{gained['rule_over_budget_exposures']} of {gained['rule_exposures']}")
     st.caption(wins_text(gained))
 
